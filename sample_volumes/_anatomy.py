@@ -6,7 +6,8 @@ head is roughly centred at the origin with the nasion near z = +3 mm).
 
 The skin is built as an offset of the bone hull (skull, mandible and eye
 balls, smoothly united) by a soft-tissue thickness map, smoothly united
-with the soft features (nose, lips, ears, neck) and cut by the mouth slit;
+with the soft features (nose, lips, ears, neck) and cut by the mouth slit
+and the palpebral fissures (open eyes);
 so the bone is always inside the skin and the tissue depth is controlled.
 Layers below the skin are level sets of the skin distance: skin is
 ``-t_skin < d_skin < 0`` (1.2-1.9 mm), subcutaneous fat the next
@@ -190,7 +191,13 @@ class HeadModel:
         self.nose = nose
         # lips: soft-tissue depth over the teeth, split by a lens-shaped mouth slit
         self.depth_bumps += [b((0, -86, -47), (15, 7, 5), 8.0), b((0, -84, -61), (14, 7, 5), 7.0)]
-        self.mouth_slit = S.ellipsoid((0, -98, -54), (22, 17, 1.6), margin=8)
+        # (wide and flat in y, so its back follows the face round to the corners: a mouth
+        # 44 mm wide, the corners ~10 mm behind the lips, as in adults)
+        self.mouth_slit = S.ellipsoid((0, -92, -54), (40, 12, 1.6), margin=8)
+        # open eyes: a palpebral fissure, a lens cut out of each lid down to the eye ball
+        # (which stays, so the eye shows in the opening); its corners are the canthi
+        self.palpebral_fissures = _pair(S.ellipsoid, _EYE_C + [-0.5, -18.0, 0.5],
+                                        (12.5, 7.0, 4.0), margin=8)
         self.ears = _pair(S.ellipsoid, (70, 8, -8), (5, 13, 26), delta=asym[2])
         self.neck = S.capsule((0, 14, -60), (0, 14, -200), 52.0, margin=45)
         # soft-tissue cores that fill the mouth, the floor of the mouth and the chin-neck angle
@@ -274,6 +281,8 @@ class HeadModel:
         items += [(p, U(4.0)) for p in self.ears]
         items += [(self.neck, U(14.0)), (self.cores[1], U(14.0)), (self.cores[0], np.minimum),
                   (self.mouth_slit, S.subtract(0.0))]
+        items += [(p, S.subtract(0.0)) for p in self.palpebral_fissures]
+        items += [(p, np.minimum) for p in self.eyes]
         return ev.fold(d, items)
 
     @_memo

@@ -23,12 +23,11 @@ _LANDMARK_GUESS = {
     "labrale_superius": (0, -110, -47),
     "labrale_inferius": (0, -108, -61),
     "stomion": (0, -97, -52.8),
-    "cheilion_l": (23, -92, -54),
     "pogonion": (0, -115, -88),
     "menton": (0, -84, -115),
-    "exocanthion_l": (45, -86, 2),
-    "endocanthion_l": (18, -94, 2),
 }
+# cheilion and the canthi are the ends of the mouth slit and of the palpebral fissures
+# (see slit_corners)
 
 # Linear muscles: (origin guess, insertion guess, bone of origin). Left side;
 # the right side is mirrored. Origins are projected onto that bone's surface,
@@ -39,7 +38,7 @@ _MUSCLES = {
     "corrugator_supercilii": ((10, -86, 12), (28, -94, 20), "skull"),
     "procerus": ((4, -92, -8), (5, -98, 12), "skull"),
     "depressor_supercilii": ((15, -84, 2), (14, -96, 16), "skull"),
-    "levator_palpebrae_superioris": ((30, -46, 9), (32, -92, 8), "skull"),
+    "levator_palpebrae_superioris": ((30, -46, 9), (32, -92, 10), "skull"),  # the upper lid
     "levator_labii_superioris_alaeque_nasi": ((14, -86, -2), (16, -104, -34), "skull"),
     "levator_labii_superioris": ((28, -84, -14), (12, -100, -45), "skull"),
     "zygomaticus_minor": ((40, -76, -16), (17, -98, -46), "skull"),
@@ -120,6 +119,31 @@ def _extreme(zs, ys, z_lo, z_hi, most_anterior):
     return np.array([0.0, ys[sel][i], zs[sel][i]])
 
 
+def slit_corners(model: HeadModel, slit, *, step: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """The two lateral ends of a slit's opening on the skin (mouth or eye corners).
+
+    A slit (the mouth slit, a palpebral fissure) is a lens-shaped ellipsoid cut
+    out of the soft tissue; a corner of its opening is the most medial or most
+    lateral point, in the slit's mid-plane (constant z), of the slit's wall: the
+    points just outside the lens that are still tissue. Found on a ``step`` mm
+    grid, so within ``step`` of the analytic corner.
+
+    Returns
+    -------
+    (low_x, high_x) : two (3,) arrays, world LPS mm.
+    """
+    c = 0.5 * (np.asarray(slit.lo, float) + np.asarray(slit.hi, float))
+    xs = np.arange(slit.lo[0], slit.hi[0] + step, step)
+    ys = np.arange(slit.lo[1], slit.hi[1] + step, step)
+    xx, yy = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.stack([xx.ravel(), yy.ravel(), np.full(xx.size, c[2])], axis=1)
+    inner = np.asarray(S.PointEvaluator(pts)(slit))
+    wall = (inner > 0) & (inner <= 2 * step)
+    wall[wall] = np.asarray(model.skin(S.PointEvaluator(pts[wall]))) < 0
+    w = pts[wall]
+    return w[np.argmin(w[:, 0])], w[np.argmax(w[:, 0])]
+
+
 def landmarks(model: HeadModel) -> dict[str, list[float]]:
     """Soft-tissue landmarks on the skin, CT world mm.
 
@@ -168,6 +192,10 @@ def landmarks(model: HeadModel) -> dict[str, list[float]]:
             guesses.append(S.mirror_x(g))
     for n, p in zip(names, project(model.skin, np.array(guesses, float)), strict=True):
         out[n] = p
+    out["cheilion_r"], out["cheilion_l"] = slit_corners(model, model.mouth_slit)
+    fl, fr = model.palpebral_fissures
+    out["endocanthion_l"], out["exocanthion_l"] = slit_corners(model, fl)
+    out["exocanthion_r"], out["endocanthion_r"] = slit_corners(model, fr)
     order = ["glabella", "nasion", "pronasale", "subnasale", "labrale_superius", "stomion",
              "labrale_inferius", "cheilion_l", "cheilion_r", "pogonion", "menton",
              "exocanthion_l", "exocanthion_r", "endocanthion_l", "endocanthion_r"]

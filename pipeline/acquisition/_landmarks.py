@@ -17,9 +17,12 @@ from the front: it is the bottom of the circle fitted to the chin contour
 from pogonion down to the last slice above the step to the neck. The mouth
 corners (cheilion) are the lateral ends of the lip fissure at the stomion
 level, where its depth, extrapolated along its steepest decline, reaches
-zero. The eye corners are not detected automatically (see the note in
-:func:`detect_landmarks`); they, and any detected landmark, can be given or
-overridden by a landmark file.
+zero. The eye corners (endo- and exocanthion) are the medial and lateral
+ends of the palpebral fissures, found the same way on the depth of the
+range image below its vertical closing (the lid surface bridged over the
+opening) when the eyes are open; closed lids leave no groove a range image
+at CT resolution can see, and the canthi are then reported missing. Any
+landmark can be given or overridden by a landmark file.
 """
 
 from __future__ import annotations
@@ -120,7 +123,8 @@ def _menton(mid: np.ndarray, z: np.ndarray, k_pg: int, dz: float) -> tuple[float
 
 
 def detect_landmarks(
-    grid: FaceGrid, *, prominence_mm: float = 0.8, warn: list | None = None
+    grid: FaceGrid, *, prominence_mm: float = 0.8, fissure_depth_mm: float = 2.5,
+    warn: list | None = None,
 ) -> dict[str, list[float]]:
     """Detect facial landmarks on a face grid.
 
@@ -130,6 +134,9 @@ def detect_landmarks(
         The face sector.
     prominence_mm : float
         Least relief of a profile extremum to count (noise suppression).
+    fissure_depth_mm : float
+        Least depth of an open palpebral fissure below the lids (see
+        :func:`_eye_corners`); shallower grooves (closed eyes) give no canthi.
     warn : list, optional
         Names of landmarks that could not be found are reported here.
 
@@ -304,12 +311,118 @@ def detect_landmarks(
                 f = jf - ja
                 out[name] = [float(v) for v in (1 - f) * np.asarray(lip_contact(k_st, ja))
                              + f * np.asarray(lip_contact(k_st, ja + 1))]
-    # The eye corners (endo-/exocanthion) are not detected. Closed lids leave the fissure as
-    # a groove between them at best; the phantom's lids have none (its z-groove depth over
-    # the eyes is <= 0.2 mm, against 9-10 mm at the mouth) and an earlier detector from the
-    # orbital rim was 10-25 mm off, so they are reported missing and must come from a
-    # landmark file.
+    # eye corners: the ends of the open palpebral fissures, above the nose tip
+    z_ref = out["nasion"][2] if "nasion" in out else float(np.interp(i_prn, np.arange(len(z)), z)
+                                                            ) + 30.0
+    eyes, why = _eye_corners(grid, z_ref, min_depth_mm=fissure_depth_mm)
+    out.update(eyes)
+    if why:
+        warn.append(why)
     for name in LANDMARK_NAMES:
         if name not in out:
             warn.append(f"landmark {name} not found automatically")
     return {k: out[k] for k in LANDMARK_NAMES if k in out}
+
+
+def _zero_crossing(depth: np.ndarray, j0: int, sgn: int, stop: float) -> float | None:
+    """Fractional index where a groove's depth profile, walked from ``j0`` in direction
+    ``sgn`` until it falls below ``stop``, reaches zero when extrapolated along its
+    steepest decline (independent of the threshold and of the blur of the edge)."""
+    j = j0
+    while 0 < j + sgn < len(depth) and depth[j + sgn] >= stop:
+        j += sgn
+    if not 0 <= j + sgn < len(depth) or j == j0:
+        return None
+    js = np.arange(j0, j + 2 * sgn, sgn)
+    slope = depth[js[:-1]] - depth[js[1:]]
+    i = int(np.argmax(slope))
+    val = 0.5 * (depth[js[i]] + depth[js[i + 1]])
+    jf = js[i] + sgn * (0.5 + val / max(slope[i], 1e-9))
+    return float(np.clip(jf, min(j0, j + sgn), max(j0, j + sgn)))
+
+
+def _eye_corners(
+    grid: FaceGrid, z_ref: float, *, min_depth_mm: float = 2.5, closing_mm: float = 15.0
+) -> tuple[dict[str, list[float]], str | None]:
+    """Endo- and exocanthion as the ends of the open palpebral fissures.
+
+    An open eye is a lens-shaped opening between the lids; in the range image
+    it is a groove below the lid surface, which a grey closing along z of
+    ``closing_mm`` (longer than the opening is high) bridges over. On each
+    side, within 25 mm below to 10 mm above ``z_ref`` (the nasion) and 8-60 mm
+    from the midline, the fissure is the connected region deeper than 1 mm
+    with the largest volume, at least ``min_depth_mm`` deep, 10-45 mm wide and
+    at most 16 mm high; the two sides must mirror each other (centres within
+    12 mm in |x| and 6 mm in z), else the canthi are not reported. Each end
+    is where the depth profile along theta (deepest value of each column)
+    reaches zero when extrapolated along its steepest decline, at the
+    depth-weighted height of the end columns, on the bridged lid surface.
+
+    Returns
+    -------
+    corners : dict name -> [x, y, z]
+        World mm; empty when no fissure pair is found.
+    reason : str or None
+        Why the canthi are missing.
+    """
+    r, th, z = grid.range_mm, grid.theta, grid.z
+    if len(z) < 3 or not np.isfinite(r).all():
+        return {}, "eye corners not detected: the range image has holes or too few slices"
+    dz = float(np.median(np.diff(z)))
+    n_close = max(3, int(round(closing_mm / dz)) | 1)
+    env = ndimage.grey_closing(r, size=(n_close, 1))
+    depth = env - r
+    lateral = r * np.sin(th)[None, :]  # mm from the face's mid-sagittal plane (+: left)
+    band = ((z >= z_ref - 25.0) & (z <= z_ref + 10.0))[:, None]
+    found = {}
+    for side, sgn in (("l", 1), ("r", -1)):
+        win = band & (sgn * lateral >= 8.0) & (sgn * lateral <= 60.0)
+        lab, n = ndimage.label((depth > 1.0) & win)
+        best = None
+        for c in range(1, n + 1):
+            m = lab == c
+            ks, js = np.nonzero(m)
+            width = float(np.ptp(sgn * lateral[m]))
+            height = float(z[ks].max() - z[ks].min())
+            if depth[m].max() < min_depth_mm or not 10.0 <= width <= 45.0 or height > 16.0:
+                continue
+            vol = float(depth[m].sum())
+            if best is None or vol > best[0]:
+                best = (vol, m, ks, js)
+        if best is None:
+            return {}, (f"eye corners not detected: no open palpebral fissure on the {side} side "
+                        f"(no groove {min_depth_mm:g} mm deep below the lids; closed eyes?)")
+        found[side] = best
+    cen = {s: (float(np.mean(lateral[b[1]])), float(np.mean(z[b[2]]))) for s, b in found.items()}
+    if abs(cen["l"][0] + cen["r"][0]) > 12.0 or abs(cen["l"][1] - cen["r"][1]) > 6.0:
+        return {}, ("eye corners not detected: the grooves found on the two sides do not mirror "
+                    f"each other (centres at lateral {cen['l'][0]:.0f}/{cen['r'][0]:.0f} mm, "
+                    f"height {cen['l'][1]:.0f}/{cen['r'][1]:.0f} mm)")
+    out: dict[str, list[float]] = {}
+    for side, sgn in (("l", 1), ("r", -1)):
+        _, m, ks, js = found[side]
+        k_lo, k_hi = max(0, ks.min() - 1), min(len(z), ks.max() + 2)
+        prof = depth[k_lo:k_hi].max(axis=0)
+        j_peak = int(js[np.argmax(depth[ks, js])])
+        stop = max(0.1 * prof[j_peak], 1.0)  # within the region (its 1 mm outline)
+        # medial end: towards the midline (theta decreasing on the left side)
+        for name, step in ((f"endocanthion_{side}", -sgn), (f"exocanthion_{side}", sgn)):
+            jf = _zero_crossing(prof, j_peak, step, stop)
+            if jf is None:
+                return {}, f"eye corners not detected: the {side} fissure runs out of the image"
+            # the height of the end: depth-weighted over the two columns inside the end
+            jin = int(np.floor(jf)) if step > 0 else int(np.ceil(jf))
+            cols = [jin, jin - step]
+            w = np.clip(depth[k_lo:k_hi, cols], 0.0, None).sum(axis=1)
+            zc = float(np.sum(w * z[k_lo:k_hi]) / w.sum()) if w.sum() > 0 else float(
+                np.mean(z[ks]))
+            kz = float(np.interp(zc, z, np.arange(len(z))))
+            ja = int(np.clip(np.floor(jf), 0, len(th) - 2))
+            f = jf - ja
+            rr = 0.0
+            for jj, wj in ((ja, 1 - f), (ja + 1, f)):
+                rr += wj * float(np.interp(kz, np.arange(len(z)), env[:, jj]))
+            thw = float(np.interp(jf, np.arange(len(th)), th)) + grid.theta_face
+            out[name] = [float(grid.axis[0] + rr * np.sin(thw)),
+                         float(grid.axis[1] - rr * np.cos(thw)), zc]
+    return out, None

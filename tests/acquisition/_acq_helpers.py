@@ -67,33 +67,3 @@ def analytic_head(
         return 0.5 * (lo + hi)
 
     return vol, radius_of
-
-
-def mouth_commissures(phantom, *, step: float = 0.05) -> dict[str, np.ndarray]:
-    """The phantom's anatomical mouth corners, from its analytic anatomy.
-
-    The mouth of the phantom is a lens-shaped slit cut out of the lips
-    (``HeadModel.mouth_slit``); a commissure (cheilion) is a lateral end of
-    the slit's opening on the skin: the most lateral point, in the slit's
-    mid-plane, of the slit's wall (points just outside the slit that lie in
-    tissue). Found on a ``step`` mm grid. (The phantom's ``truth`` places
-    cheilion by projecting a hand-placed guess onto the skin, which lands
-    about 4.5 mm lateral of and 1.5 mm above this point.)
-
-    Returns
-    -------
-    {"cheilion_l": (3,), "cheilion_r": (3,)} world LPS mm.
-    """
-    from sample_volumes import _sdf
-
-    slit = phantom.model.mouth_slit
-    c = 0.5 * (np.asarray(slit.lo, float) + np.asarray(slit.hi, float))
-    xs = np.arange(slit.lo[0], slit.hi[0] + step, step)
-    ys = np.arange(slit.lo[1], slit.hi[1] + step, step)
-    xx, yy = np.meshgrid(xs, ys, indexing="ij")
-    pts = np.stack([xx.ravel(), yy.ravel(), np.full(xx.size, c[2])], axis=1)
-    s = np.asarray(_sdf.PointEvaluator(pts)(slit))
-    wall = (s > 0) & (s <= 2 * step)
-    wall[wall] = phantom.skin_distance(pts[wall]) < 0
-    w = pts[wall]
-    return {"cheilion_l": w[np.argmax(w[:, 0])], "cheilion_r": w[np.argmin(w[:, 0])]}

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
-from _acq_helpers import mouth_commissures
 
 from pipeline.acquisition import LANDMARK_NAMES, face_surface
 from pipeline.acquisition._landmarks import _menton
@@ -12,7 +13,8 @@ from pipeline.acquisition._landmarks import _menton
 #: what the detector finds on the small (3 mm) phantom; subnasale and labrale superius
 #: are less than two slices apart there and merge into one extremum of the profile
 SMALL_DETECTED = ("glabella", "nasion", "pronasale", "stomion", "labrale_inferius",
-                  "pogonion", "menton", "cheilion_l", "cheilion_r")
+                  "pogonion", "menton", "cheilion_l", "cheilion_r", "endocanthion_l",
+                  "endocanthion_r", "exocanthion_l", "exocanthion_r")
 EYE_CORNERS = ("endocanthion_l", "endocanthion_r", "exocanthion_l", "exocanthion_r")
 
 
@@ -35,24 +37,44 @@ def test_small_phantom_every_detected_landmark_within_two_voxels(small_landmarks
         assert err < 2 * voxel, f"{name}: {err:.1f} mm"
 
 
-def test_small_phantom_cheilion_at_the_ends_of_the_mouth_slit(small_landmarks, phantom_small):
-    # the anatomical mouth corners of the phantom (the truth's cheilion is a projected
-    # guess ~4.5 mm lateral of them; see mouth_commissures)
+def test_small_phantom_corners_of_mouth_and_eyes_in_anatomical_order(small_landmarks,
+                                                                      phantom_small):
     _, lm, _ = small_landmarks
-    ref = mouth_commissures(phantom_small)
     voxel = min(phantom_small.ct.spacing)
-    for name in ("cheilion_l", "cheilion_r"):
-        assert np.linalg.norm(lm[name] - ref[name]) < 2 * voxel, name
-    # left is +x (LPS), at the height of the stomion
+    # left is +x (LPS); the mouth corners at the height of the stomion
     assert lm["cheilion_l"][0] > lm["stomion"][0] > lm["cheilion_r"][0]
     assert lm["cheilion_l"][2] == pytest.approx(lm["stomion"][2], abs=voxel)
+    # the canthi: exo lateral of endo, both eyes at the height of the nasion
+    for side, sgn in (("l", 1.0), ("r", -1.0)):
+        assert sgn * lm[f"exocanthion_{side}"][0] > sgn * lm[f"endocanthion_{side}"][0] + 15
+        for kind in ("endo", "exo"):
+            assert abs(lm[f"{kind}canthion_{side}"][2] - lm["nasion"][2]) < 2 * voxel
 
 
-def test_eye_corners_are_reported_missing_not_guessed(small_landmarks):
-    mesh, lm, warn = small_landmarks
+def _closed_lids(scan):
+    """The same scan with the eyes shut: the range over each palpebral fissure replaced by
+    the lid surface bridged over it (its closing along z), everywhere else unchanged."""
+    from scipy import ndimage
+
+    g = scan.grid
+    dz = float(np.median(np.diff(g.z)))
+    env = ndimage.grey_closing(g.range_mm, size=(int(round(15.0 / dz)) | 1, 1))
+    eyes = (np.abs(g.z - 2.5) < 8.0)[:, None] & (np.abs(g.range_mm * np.sin(g.theta)) > 12.0)
+    closed = copy.deepcopy(scan)
+    closed.grid.range_mm = np.where(eyes, env, g.range_mm)
+    return closed
+
+
+def test_closed_eyes_leave_the_canthi_missing_not_guessed(phantom_scan):
+    warn: list[str] = []
+    mesh = face_surface(_closed_lids(phantom_scan), warn=warn)
+    lm = mesh.field_data["landmarks"]
     for name in EYE_CORNERS:
         assert name not in lm
         assert any(f"landmark {name} not found" in w for w in warn)
+    assert any("no open palpebral fissure" in w for w in warn)
+    # the rest is still found
+    assert set(SMALL_DETECTED) - set(EYE_CORNERS) <= set(lm)
     ids = mesh.point_data["landmark_id"]
     assert sorted(ids[ids >= 0].tolist()) == sorted(LANDMARK_NAMES.index(k) for k in lm)
 

@@ -171,6 +171,43 @@ def test_profile_landmarks_are_in_anatomical_order(small):
         assert abs(p[f"exocanthion_{side}"][0]) > abs(p[f"endocanthion_{side}"][0]) + 15
 
 
+@pytest.mark.parametrize("corner, inward", [
+    ("cheilion_l", -1.0), ("cheilion_r", 1.0),
+    ("endocanthion_l", 1.0), ("exocanthion_l", -1.0),
+    ("endocanthion_r", -1.0), ("exocanthion_r", 1.0),
+])
+def test_mouth_and_eye_corners_are_the_ends_of_their_openings(small, corner, inward):
+    # the groove of the opening, seen along rays from the front: how much deeper the first
+    # tissue lies in the corner's horizontal plane than 2 mm above and below it; 2 mm
+    # towards the opening's centre it is the open gap, 2 mm beyond the corner the surface
+    # runs smoothly through
+    p = np.asarray(small.truth["landmarks"][corner])
+    assert abs(small.skin_distance(p[None])[0]) < 1e-6
+    ys = np.arange(p[1] - 15.0, p[1] + 15.0, 0.02)
+
+    def first_tissue_y(dx, dz):
+        pts = np.stack([np.full_like(ys, p[0] + dx), ys, np.full_like(ys, p[2] + dz)], axis=1)
+        return ys[np.argmax(small.skin_distance(pts) < 0)]
+
+    def groove(dx):
+        return first_tissue_y(dx, 0.0) - 0.5 * (first_tissue_y(dx, 2.0) + first_tissue_y(dx, -2.0))
+
+    assert groove(2.0 * inward) > 1.0
+    assert abs(groove(-2.0 * inward)) < 0.5
+
+
+def test_the_eye_shows_in_the_palpebral_fissure(small):
+    # open eyes: between the canthi, at their height, the first tissue behind the lids is
+    # the eye ball (label soft), not skin
+    lm = small.truth["landmarks"]
+    c = 0.5 * (np.asarray(lm["endocanthion_l"]) + np.asarray(lm["exocanthion_l"]))
+    ys = np.arange(-110.0, -70.0, 0.05)
+    pts = np.stack([np.full_like(ys, c[0]), ys, np.full_like(ys, c[2])], axis=1)
+    first = pts[np.argmax(small.skin_distance(pts) < 0)] + [0.0, 0.3, 0.0]
+    assert small.tissue_at(first[None])[0] == LABELS["soft"]
+    assert first[1] > c[1] + 3.0  # 3+ mm behind the line between the canthi
+
+
 def test_landmarks_and_muscles_are_mirror_symmetric(small):
     lms = small.truth["landmarks"]
     for name, v in lms.items():
