@@ -34,8 +34,10 @@ boundary conditions.
 Collisions: after the move, probe points 1 mm inside every moved segment
 (vertices pushed in along the inward normal) are mapped into the rest
 frame of every other segment, and tested for lying inside that segment's
-bone (nearest-vertex normal test, confirmed by the winding number of the
-closed bone surface) and region (its cuts). Probes that were within 3 mm
+bone (nearest-vertex normal test, confirmed by a rise of one in the
+winding number of the bone surface between before and after the move:
+where the bones touch, the other bone's part of their common surface is
+open and its winding number fractional) and region (its cuts). Probes that were within 3 mm
 of the other segment before the move (the faces of a cut, teeth in
 occlusion, a condyle in its fossa at the mesh resolution) are not tested,
 so contacts that exist before surgery raise nothing, and overlaps of moves
@@ -366,10 +368,14 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
         q = np.einsum("qk,qkj->qj", bary, p[tris[tj][t]])
         return dist, np.einsum("ij,ij->i", z - q, face_n[tj][t])
 
-    def inside(z, j):
+    def inside(z, j, z_before):
         # cheap test (closest triangle seen from its inner side), confirmed by the
-        # winding number of the base bone's closed surface (edges and creases fool
-        # the cheap test)
+        # winding number of the base bone's surface (edges and creases fool the cheap
+        # test): it must have risen by one from before the move. A skull and mandible
+        # that touch (teeth in occlusion) form one surface, so the other bone's part of it
+        # has a hole there and its winding number is fractional (~0.5 at the joint) on
+        # both sides; across a sheet of the surface it still jumps by exactly one. (Not
+        # for segments of one bone: their probes start inside the same closed surface.)
         dist, s = surface(z, j)
         cand = (s < -tolerance_mm) & (skull.segment_of(z, np.full(len(z), skull.base[
             idx_of[j][0]])) == j)
@@ -380,7 +386,10 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
             cand[np.setdiff1d(ci, keep)] = False
             ci = keep
         if len(ci):
-            w = winding_number(p, base_tris[int(skull.base[idx_of[j][0]])], z[ci])
+            bt = base_tris[int(skull.base[idx_of[j][0]])]
+            w = winding_number(p, bt, z[ci])
+            if z_before is not None:
+                w = w - winding_number(p, bt, z_before[ci])
             cand[ci[np.abs(w) < 0.5]] = False
         return cand, dist
 
@@ -410,7 +419,7 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
                 far &= skull.segment_of(probes, np.full(len(probes), bj)) != j
             if not far.any():
                 continue
-            after, depth = inside(rel.apply(probes[far]), j)
+            after, depth = inside(rel.apply(probes[far]), j, probes[far] if bi != bj else None)
             if after.any():
                 out.append({"segment": skull.names[i], "other": skull.names[j],
                             "points": int(after.sum()), "depth_mm": float(depth[after].max())})

@@ -193,3 +193,12 @@ def test_force_vectors_of_the_jaw_rotation(head):
     on_jaw = res.spring_segment == res.skull.names.index("mandible")
     assert np.abs(res.spring_load[~on_jaw]).max() == 0.0
     assert np.linalg.norm(res.spring_load[on_jaw], axis=1).max() > 10.0  # N: k = 2, |d| > 5 mm
+
+
+def test_jaw_pushed_up_into_the_skull_is_detected(head):
+    # two bones (different closed surfaces): the mandible driven 10 mm up into the maxilla
+    plan = {"move": [{"segment": "mandible", "translation_mm": [0, 0, 10]}]}
+    res = head.run(parse_plan(plan), check_collisions=True)
+    hits = {(c["segment"], c["other"]): c for c in res.collisions}
+    assert ("mandible", "skull") in hits
+    assert hits[("mandible", "skull")]["depth_mm"] > 1.0
