@@ -127,6 +127,8 @@ def run_pipeline(
     fiducials_path: str | os.PathLike | None = None,
     landmarks_path: str | os.PathLike | None = None,
     labels_path: str | os.PathLike | None = None,
+    mandible_cut_path: str | os.PathLike | None = None,
+    refine: str | None = None,
     condylar_axis_path: str | os.PathLike | None = None,
     target_vertices: int = 20000,
     facs_files: Sequence[str | os.PathLike] = (),
@@ -147,6 +149,10 @@ def run_pipeline(
         Soft-tissue landmarks overriding the automatic ones (JSON, CSV, ``.mrk.json``).
     labels_path : path-like, optional
         A label volume whose label 5 marks the mandible (the jaw segment).
+    mandible_cut_path : path-like, optional
+        Or a hand-placed region of the mandible (JSON/TOML ``[[cut]]`` table).
+    refine : {None, "mi"}
+        Refine the cryosection's fiducial registration by mutual information.
     condylar_axis_path : path-like, optional
         JSON with the condyle centres ``left``/``right`` (jaw rotation axis).
     target_vertices : int
@@ -172,7 +178,9 @@ def run_pipeline(
 
     acq = acquire(volume_path, out, cryo_path=cryo_path, fiducials_path=fiducials_path,
                   landmarks_path=landmarks_path, labels_path=labels_path,
-                  target_vertices=target_vertices, picture=pictures,
+                  mandible_cut_path=mandible_cut_path, refine=refine,
+                  target_vertices=target_vertices,
+                  picture=pictures,
                   progress=scaled(progress, 0.0, 0.4))
     warnings += [f"acquisition: {w}" for w in getattr(acq, "warnings", [])]
     timing["acquisition"] = time.perf_counter() - t0

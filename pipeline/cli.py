@@ -92,8 +92,10 @@ def _cmd_acquire(args: argparse.Namespace) -> int:
     with progress_bar("acquire", enabled=not args.quiet) as progress:
         res = acquire(args.volume, args.output, cryo_path=args.cryo,
                       fiducials_path=args.fiducials, landmarks_path=args.landmarks,
-                      labels_path=args.labels, target_vertices=args.vertices,
-                      picture=not args.no_picture, progress=progress)
+                      labels_path=args.labels, mandible_cut_path=args.mandible_cut,
+                      refine=args.refine, target_vertices=args.vertices,
+                      picture=not args.no_picture,
+                      progress=progress)
     _print_warnings(res.warnings)
     if not args.quiet:
         for name, path in sorted(res.files.items()):
@@ -105,7 +107,7 @@ def _cmd_register(args: argparse.Namespace) -> int:
     from .acquisition import register_command
 
     _print_result(register_command(args.ct, args.cryo, args.fiducials, args.output,
-                                   kind=args.kind), args.quiet)
+                                   kind=args.kind, refine=args.refine), args.quiet)
     return 0
 
 
@@ -131,7 +133,8 @@ def _cmd_skull(args: argparse.Namespace) -> int:
 
     _print_result(skull_command(args.volume, args.output, threshold=args.threshold,
                                 labels_path=args.labels, face_path=args.face,
-                                triangles=args.triangles), args.quiet)
+                                triangles=args.triangles,
+                                mandible_cut_path=args.mandible_cut), args.quiet)
     return 0
 
 
@@ -209,7 +212,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with progress_bar("run", enabled=not args.quiet) as progress:
         summary = run_pipeline(args.volume, args.output, cryo_path=args.cryo,
                                fiducials_path=args.fiducials, landmarks_path=args.landmarks,
-                               labels_path=args.labels, condylar_axis_path=args.condylar_axis,
+                               labels_path=args.labels, mandible_cut_path=args.mandible_cut,
+                               refine=args.refine, condylar_axis_path=args.condylar_axis,
                                target_vertices=args.vertices, facs_files=tuple(args.facs),
                                pictures=not args.no_pictures, progress=progress)
     _print_warnings(summary["warnings"])
@@ -289,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("cryo")
     p.add_argument("--fiducials", required=True, help="JSON {ct:[...], cryo:[...]}")
     p.add_argument("--kind", choices=("similarity", "affine"), default="similarity")
+    p.add_argument("--refine", choices=("mi",), help="refine the fiducial fit by mutual "
+                                                     "information (ITK)")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_register)
@@ -315,8 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("skull", help="skull isosurface (or a template skull fitted to a face)")
     p.add_argument("volume", nargs="?", help="CT; omit with --face for the template skull")
     p.add_argument("--threshold", type=float)
-    p.add_argument("--labels")
-    p.add_argument("--face", help="face.vtp to fit the template skull to")
+    p.add_argument("--labels", help="label volume whose label 5 marks the mandible")
+    p.add_argument("--mandible-cut", help="JSON/TOML region of the mandible (a surgery plan "
+                                          "[[cut]] table); landmark-relative points use --face")
+    p.add_argument("--face", help="face.vtp: landmarks for the cut, or to fit the template "
+                                  "skull to (without a CT)")
     p.add_argument("--triangles", type=int, default=60000)
     p.add_argument("-o", "--output", required=True)
     p.add_argument("-q", "--quiet", action="store_true")
@@ -379,9 +388,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _acquisition_inputs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cryo", help="colour cryosection volume (needs --fiducials)")
     p.add_argument("--fiducials", help="JSON {ct: [...], cryo: [...]} of fiducial points")
+    p.add_argument("--refine", choices=("mi",), help="refine the cryosection's fiducial "
+                                                     "registration by mutual information (ITK)")
     p.add_argument("--landmarks", help="landmarks overriding the automatic ones "
                                        "(JSON, CSV, Slicer .mrk.json)")
     p.add_argument("--labels", help="label volume whose label 5 marks the mandible")
+    p.add_argument("--mandible-cut", help="JSON/TOML region of the mandible (a surgery plan "
+                                          "[[cut]] table) for a jaw that touches the skull")
     p.add_argument("--vertices", type=int, default=20000, help="face mesh vertex count")
 
 

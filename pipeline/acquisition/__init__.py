@@ -3,7 +3,8 @@
 Stages (each a core function over numpy arrays / :class:`pipeline.io.Volume`):
 
 - registration of the cryosection onto the CT from fiducials:
-  :func:`register_points`, :func:`register_cryo`, :func:`resample_onto`;
+  :func:`register_points`, :func:`register_cryo`, :func:`resample_onto`, optionally
+  refined by mutual information: :func:`refine_mutual_information`;
 - Canny edges per slice: :func:`canny_edges`, :func:`detect_edges`;
 - cylindrical range scan, face sector and landmarks: :func:`range_scan`,
   :func:`face_surface`, :func:`detect_landmarks`;
@@ -11,6 +12,7 @@ Stages (each a core function over numpy arrays / :class:`pipeline.io.Volume`):
   :func:`reduce_face`, :func:`adaptive_reduction`, :func:`regular_reduction`,
   :func:`surface_deviation`, :func:`check_uv_triangulation`;
 - skull isosurface and template skull: :func:`skull_surface`, :func:`fit_template_skull`;
+  the user's mandible cut: :func:`read_mandible_cut`, :func:`mandible_cut_from_spec`;
 - tissue segmentation: :func:`segment_tissues`;
 - everything at once, writing a model folder: :func:`run_acquisition`,
   and the command-line entry points :func:`acquire`, :func:`register_command`,
@@ -23,6 +25,7 @@ from ._face import FaceGrid, face_grid, grid_mesh
 from ._fiducials import read_point_pairs, read_points
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
 from ._mesh import SurfaceMesh, check_uv_triangulation, triangle_quality
+from ._mutual_information import MIRefinement, refine_mutual_information
 from ._orient import to_lps_grid
 from ._rangescan import (
     RangeImage,
@@ -58,7 +61,14 @@ from ._run import (
     write_range_image,
 )
 from ._segmentation import CLASS_LABELS, SegmentationParameters, SegmentationResult, segment_tissues
-from ._skull import SkullTemplate, fit_template_skull, phantom_template, skull_surface
+from ._skull import (
+    SkullTemplate,
+    fit_template_skull,
+    mandible_cut_from_spec,
+    phantom_template,
+    read_mandible_cut,
+    skull_surface,
+)
 from ._stages import (
     RangeScanParameters,
     RangeScanResult,
@@ -70,7 +80,9 @@ from ._stages import (
 )
 
 __all__ = [
+    "mandible_cut_from_spec", "read_mandible_cut",
     "AcquisitionResult", "CLASS_LABELS", "EdgeParameters", "FaceGrid", "LANDMARK_NAMES",
+    "MIRefinement",
     "RangeImage", "RangeScanParameters", "RangeScanResult", "RegistrationResult",
     "SegmentationParameters", "SegmentationResult", "SkullTemplate", "SurfaceMesh",
     "acquire", "adaptive_reduction", "canny_edges", "cast_rays", "check_point_geometry",
@@ -78,7 +90,8 @@ __all__ = [
     "face_grid", "face_surface", "find_axis", "find_face_direction", "fit_affine",
     "fit_similarity", "fit_template_skull", "grid_mesh", "head_mask", "normalised_intensity",
     "phantom_template", "point_to_surface_distance", "range_scan", "rangescan_command",
-    "read_point_pairs", "read_points", "reduce_face", "register_command", "register_cryo",
+    "read_point_pairs", "read_points", "reduce_face", "refine_mutual_information",
+    "register_command", "register_cryo",
     "register_points", "regular_reduction", "repair_range", "resample_onto",
     "run_acquisition", "segment_command", "segment_tissues", "skull_command",
     "skull_surface", "surface_deviation", "to_lps_grid", "triangle_quality",

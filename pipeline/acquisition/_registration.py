@@ -14,11 +14,14 @@ Closed forms
 Both minimise the sum of squared fiducial residuals. ITK's
 ``LandmarkBasedTransformInitializer`` computes the same similarity; the
 closed form avoids the dependency.
+
+The optional intensity refinement is :mod:`._mutual_information`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -69,7 +72,9 @@ class RegistrationResult:
 
     @property
     def rms_mm(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals_mm**2)))
+        """Root mean square fiducial residual, mm (NaN without fiducials)."""
+        r = np.asarray(self.residuals_mm, float)
+        return float(np.sqrt(np.mean(r**2))) if r.size else math.nan
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         """Map (N, 3) moving-frame points to the fixed frame."""
@@ -87,8 +92,8 @@ class RegistrationResult:
             "translation": self.translation.tolist(),
             "residuals_mm": {n: float(r)
                              for n, r in zip(self.names, self.residuals_mm, strict=False)},
-            "rms_mm": self.rms_mm,
-            "max_mm": float(self.residuals_mm.max()),
+            "rms_mm": self.rms_mm if len(self.residuals_mm) else None,
+            "max_mm": float(self.residuals_mm.max()) if len(self.residuals_mm) else None,
             "warnings": list(self.warnings),
         }
 

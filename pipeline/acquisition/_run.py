@@ -164,8 +164,10 @@ def run_acquisition(
     fiducials: tuple[np.ndarray, np.ndarray] | None = None,
     fiducial_names: list[str] | None = None,
     registration_kind: str = "similarity",
+    registration_refine: str | None = None,
     landmarks: dict[str, Any] | None = None,
     labels: Volume | None = None,
+    mandible_cut: Any = None,
     target_vertices: int = 20000,
     scan_params: RangeScanParameters | None = None,
     edge_params: EdgeParameters | None = None,
@@ -190,10 +192,17 @@ def run_acquisition(
         without it the CT does.
     fiducials : (fixed (N, 3), moving (N, 3)), optional
         CT-frame and cryo-frame reference points, mm.
+    registration_kind : {"similarity", "affine"}
+    registration_refine : {None, "mi"}
+        Refine the fiducial fit by Mattes mutual information (ITK), see
+        :func:`refine_mutual_information`.
     landmarks : dict name -> [x, y, z], optional
         Overrides / additions to the automatic landmarks.
     labels : Volume, optional
         Reference labels (4 skull, 5 mandible) to split the mandible.
+    mandible_cut : Cut, mapping or path, optional
+        A hand-placed region of the mandible (see :func:`read_mandible_cut`),
+        for CTs whose jaw touches the skull; labels take precedence.
     target_vertices : int
         Vertex count of the reduced face mesh.
     bone_threshold : float, optional
@@ -239,8 +248,12 @@ def run_acquisition(
         fixed, moving = (np.asarray(a, float) for a in fiducials)
         # only the blue channel, in which the paper finds the skin, goes on to the scan
         blue = [min(2, cryo.n_channels - 1)] if cryo.n_channels > 1 else None
+        if registration_refine is not None:
+            report(0.0, "registering the cryosection onto the CT (fiducials, then mutual "
+                        "information)")
         reg, surface_volume, _ = register_cryo(ct, cryo, fixed, moving, kind=registration_kind,
-                                               names=fiducial_names, channels=blue)
+                                               names=fiducial_names, channels=blue,
+                                               refine=registration_refine)
         warns += [f"registration: {w}" for w in reg.warnings]
         _json_dump(reg.to_json(), out / "registration.json")
         files["registration.json"] = str(out / "registration.json")
@@ -276,9 +289,12 @@ def run_acquisition(
     thr = seg.thresholds[2] if bone_threshold is None else float(bone_threshold)
     if seg.fractions["bone"] > 0:
         skull = skull_surface(ct, threshold=thr, labels=labels, target_triangles=skull_triangles,
+                              mandible_cut=mandible_cut, landmarks=full.field_data["landmarks"],
                               warn=sw)
     else:
         sw.append("no bone in the CT: a template skull scaled to the face is used")
+        if mandible_cut is not None:
+            sw.append("the mandible cut is not used (no bone to cut)")
         skull, _ = fit_template_skull(
             landmarks={k: d["position"] for k, d in full.field_data["landmarks"].items()},
             face_bounds=np.stack([full.points.min(0), full.points.max(0)]), warn=sw)
@@ -289,6 +305,15 @@ def run_acquisition(
     if labels is not None:
         ref = np.asarray(to_lps_grid(labels).array)
         lab[(lab == 4) & (ref == 5)] = 5
+    elif skull.field_data.get("skull", {}).get("mandible_from") == "cut":
+        # the bone voxels inside the cut region, as the skull's vertices
+        mc = skull.field_data["skull"]["mandible_cut"]
+        zyx = np.argwhere(lab == 4)
+        w = seg.labels.index_to_world(zyx[:, ::-1].astype(float))
+        inside = np.ones(len(zyx), bool)
+        for h in (mc["plane"], *mc["bounds"]):
+            inside &= (w - np.asarray(h["point"])) @ np.asarray(h["normal"]) > 0
+        lab[tuple(zyx[inside].T)] = 5
     seg.labels = seg.labels.with_array(lab)
 
     report(0.85, "writing the model folder")
@@ -365,11 +390,14 @@ def acquire(
     fiducials_path: str | os.PathLike | None = None,
     landmarks_path: str | os.PathLike | None = None,
     labels_path: str | os.PathLike | None = None,
+    mandible_cut_path: str | os.PathLike | None = None,
+    refine: str | None = None,
     target_vertices: int = 20000,
     picture: bool = True,
     progress: Progress = None,
 ) -> AcquisitionResult:
-    """``facefem acquire VOLUME [--cryo VOL --fiducials F] [--landmarks L] -o MODEL``."""
+    """``facefem acquire VOLUME [--cryo VOL --fiducials F] [--landmarks L]
+    [--labels L | --mandible-cut CUT] -o MODEL``."""
     vol = _read(volume_path)
     cryo = _read(cryo_path) if cryo_path is not None else None
     fid, names = _fiducials(fiducials_path) if cryo is not None else (None, None)
@@ -377,8 +405,11 @@ def acquire(
     labels = _read(labels_path) if labels_path is not None else None
     return run_acquisition(
         vol, out_dir=out_dir, cryo=cryo, fiducials=fid, fiducial_names=names, landmarks=lms,
-        labels=labels, target_vertices=target_vertices, picture=picture, progress=progress,
-        inputs=[volume_path, cryo_path, fiducials_path, landmarks_path, labels_path],
+        registration_refine=refine, labels=labels, mandible_cut=mandible_cut_path,
+        target_vertices=target_vertices,
+        picture=picture, progress=progress,
+        inputs=[volume_path, cryo_path, fiducials_path, landmarks_path, labels_path,
+                mandible_cut_path],
     )
 
 
@@ -389,14 +420,16 @@ def register_command(
     out_dir: str | os.PathLike,
     *,
     kind: str = "similarity",
+    refine: str | None = None,
 ) -> RegistrationResult:
-    """``facefem register CT CRYO --fiducials F -o DIR``: registration.json + cryo_on_ct.vti."""
+    """``facefem register CT CRYO --fiducials F [--refine mi] -o DIR``: registration.json +
+    cryo_on_ct.vti."""
     from ..io import write_volume
 
     out = _check_out_dir(out_dir, [ct_path, cryo_path, fiducials_path])
     ct, cryo = to_lps_grid(_read(ct_path)), _read(cryo_path)
     (f, m), names = _fiducials(fiducials_path)
-    reg, res, _ = register_cryo(ct, cryo, f, m, kind=kind, names=names)
+    reg, res, _ = register_cryo(ct, cryo, f, m, kind=kind, names=names, refine=refine)
     _guard_inputs(out / "cryo_on_ct.vti", [ct_path, cryo_path])
     _json_dump(reg.to_json(), out / "registration.json")
     write_volume(res, out / "cryo_on_ct.vti")
@@ -455,22 +488,34 @@ def skull_command(
     labels_path: str | os.PathLike | None = None,
     face_path: str | os.PathLike | None = None,
     triangles: int | None = 60000,
+    mandible_cut_path: str | os.PathLike | None = None,
 ) -> SurfaceMesh:
-    """``facefem skull [CT] [--threshold T --labels L] [--face face.vtp] -o DIR``: skull.vtp.
+    """``facefem skull [CT] [--threshold T --labels L | --mandible-cut CUT] [--face face.vtp]
+    -o DIR``: skull.vtp.
 
     With a CT: the isosurface (threshold default 200 HU, or the multi-Otsu
-    bone threshold for non-HU data). Without one: the template skull fitted
-    to the landmarks (or bounding box) of ``face_path``.
+    bone threshold for non-HU data); the mandible from the labels or the cut
+    (whose landmark-relative points take the landmarks of ``face_path``).
+    Without one: the template skull fitted to the landmarks (or bounding box)
+    of ``face_path``.
     """
-    out = _check_out_dir(out_dir, [volume_path, labels_path, face_path])
-    _guard_inputs(out / "skull.vtp", [volume_path, labels_path, face_path])
+    ins = [volume_path, labels_path, face_path, mandible_cut_path]
+    out = _check_out_dir(out_dir, ins)
+    _guard_inputs(out / "skull.vtp", ins)
     warn: list[str] = []
     if volume_path is not None:
         ct = _read(volume_path)
         if threshold is None:
             threshold = segment_tissues(ct, SegmentationParameters(majority_size=1)).thresholds[2]
         labels = _read(labels_path) if labels_path is not None else None
+        lms = None
+        if face_path is not None:
+            from ..io import read_vtp
+            from ..io._vtkarrays import field_json
+
+            lms = field_json(read_vtp(face_path), "landmarks") or None
         mesh = skull_surface(ct, threshold=float(threshold), labels=labels,
+                             mandible_cut=mandible_cut_path, landmarks=lms,
                              target_triangles=triangles, warn=warn)
     elif face_path is not None:
         from ..io import read_vtp

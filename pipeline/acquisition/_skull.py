@@ -10,10 +10,34 @@ components smaller than ``min_island_fraction`` of the largest, e.g.
 fiducial markers or calcifications), marching cubes (Lewiner, scikit-image)
 on the CT itself at the threshold, restricted to the kept components, so
 the surface sits at the sub-voxel iso-level; optional quadric decimation
-(VTK). Point array ``segment``: 0 skull, 1 mandible, taken from a reference
-label volume (label 5) when one is given, else from the connected
-components when the mandible is a component of its own (the temporo-
-mandibular joint gap separates it), else all 0 with a warning.
+(VTK). Point array ``segment``: 0 skull, 1 mandible, taken from (first
+that applies):
+
+1. a reference label volume (label 5) when one is given;
+2. a user cut (``mandible_cut``): a convex region, the intersection of the
+   half-space of a plane (point, normal pointing into the mandible) with
+   optional bounding half-spaces -- the geometry and the file schema of the
+   osteotomy cuts of :mod:`pipeline.surgery` (a ``[[cut]]`` table with
+   ``segment = "skull"``, ``positive = "mandible"``), see
+   :func:`read_mandible_cut`;
+3. the connected components, when the mandible is a component of its own
+   (the temporo-mandibular joint gap separates it);
+
+else all 0 with a warning. Labels come first because they are a
+segmentation of the bone itself, a cut only a region around it; a cut
+comes before the components because the user asked for it.
+
+The cut is applied per vertex, after the decimation, so that exactly the
+vertices inside the region are segment 1 (``Cut.inside``: depth > 0). No
+triangle is split: triangles spanning the cut keep vertices of both
+segments. That is deliberate: :func:`pipeline.surgery.cut_skull` applies the
+same per-vertex rule and treats such triangles as the saw kerf (left out of
+every moved segment), so the skull stage and the surgery stage agree on
+every vertex; the kerf is one mesh edge wide (mean 3 mm on headsq's
+decimated skull). The field data ``skull`` records ``mandible_from``
+("labels", "cut", "components" or "none") and, for a cut,
+``mandible_cut`` (the resolved planes, the spec as written, its source,
+the vertex and kerf-triangle counts).
 
 Template path (no CT): a template skull with known face landmarks is
 scaled non-proportionally (one scale and offset per axis, least squares
@@ -25,17 +49,25 @@ landmarks, the face bounding boxes are matched instead.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import ndimage
 
-from ..errors import GeometryError, InputError
+from ..errors import FormatError, GeometryError, InputError, VolumeReadError
 from ..io import Volume
 from ._mesh import SurfaceMesh
 from ._orient import to_lps_grid
 
-__all__ = ["skull_surface", "fit_template_skull", "SkullTemplate", "phantom_template"]
+if TYPE_CHECKING:
+    from ..surgery import Cut
+
+__all__ = ["skull_surface", "fit_template_skull", "SkullTemplate", "phantom_template",
+           "read_mandible_cut", "mandible_cut_from_spec"]
 
 
 def _components(mask: np.ndarray, min_fraction: float) -> tuple[np.ndarray, list[int], list[int]]:
@@ -91,6 +123,242 @@ def decimate_quadric(mesh: SurfaceMesh, target_triangles: int) -> SurfaceMesh:
                        dict(mesh.field_data))
 
 
+# -- the user's mandible cut ----------------------------------------------------------------
+#: Segment names of a mandible cut (the skull stage knows only these two).
+_CUT_SEGMENT, _CUT_POSITIVE = "skull", "mandible"
+
+
+def _reference_landmarks(landmarks: Mapping[str, Any] | None) -> dict[str, np.ndarray]:
+    """name -> (3,) from ``{name: [x, y, z]}`` or the face's field data ``{name: {position}}``."""
+    if landmarks is None:
+        return {}
+    if not isinstance(landmarks, Mapping):
+        raise InputError(f"landmarks must be a mapping name -> [x, y, z]; got "
+                         f"{type(landmarks).__name__}")
+    out = {}
+    for k, v in landmarks.items():
+        pos = v.get("position") if isinstance(v, Mapping) else v
+        try:
+            arr = np.asarray(pos, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(f"landmark {k!r} must be 3 numbers, got {pos!r}") from None
+        if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+            raise InputError(f"landmark {k!r} must be 3 finite numbers, got {pos!r}")
+        out[str(k)] = arr
+    return out
+
+
+def _check_mandible_cut(cut: Cut, where: str) -> Cut:
+    if cut.segment != _CUT_SEGMENT or cut.positive != _CUT_POSITIVE or \
+            cut.negative not in (None, _CUT_SEGMENT):
+        raise InputError(
+            f"{where}: a mandible cut takes segment {_CUT_SEGMENT!r} to positive "
+            f"{_CUT_POSITIVE!r} (negative absent or {_CUT_SEGMENT!r}); got segment "
+            f"{cut.segment!r}, positive {cut.positive!r}, negative {cut.negative!r}")
+    return cut
+
+
+def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, Any] | None = None,
+                           source: str = "<dict>", name: str | None = None) -> Cut:
+    """A mandible cut from a mapping (the parsed JSON/TOML of :func:`read_mandible_cut`).
+
+    Parameters
+    ----------
+    spec : mapping
+        Either one cut table (``point``, ``normal``, optional ``bounds``,
+        ``name``, ``description``, ``segment = "skull"``, ``positive =
+        "mandible"``) or a table with a ``cut`` list (a surgery plan or a
+        list of cuts), of which the one cut with ``positive = "mandible"``
+        is used. Points and normals as in a surgery plan
+        (:func:`pipeline.surgery.resolve_point`): ``[x, y, z]`` (LPS mm),
+        ``{landmark, offset_mm}``, ``{between, t}``; normals ``[x, y, z]`` or
+        ``{from, to}``.
+    landmarks : mapping name -> (3,) or name -> {"position": (3,)}, optional
+        Reference points for landmark-relative specs (the face landmarks).
+    source : str
+        Where the spec comes from; starts every error message.
+    name : str, optional
+        Default cut name when the spec has none (default ``"mandible_cut"``).
+
+    Returns
+    -------
+    pipeline.surgery.Cut
+        ``segment`` "skull", ``positive`` "mandible", unit normals, world LPS mm.
+
+    Raises
+    ------
+    InputError
+        Not a table; no or several mandible cuts in a ``cut`` list; missing
+        ``point``/``normal``; unknown keys; points or normals that are not 3
+        finite numbers; a zero normal; an unknown landmark; other segment
+        names. The message starts with ``source`` and names the key.
+    """
+    from ..surgery._segments import _cut_from_spec  # lazy: surgery is downstream
+
+    try:
+        if not isinstance(spec, Mapping):
+            raise InputError(f"a mandible cut must be a table (JSON object), got "
+                             f"{type(spec).__name__}")
+        if "cut" in spec:
+            if {"point", "normal", "bounds"} & set(spec):
+                raise InputError("give either one cut (point, normal at the top level) or a "
+                                 "'cut' list, not both")
+            cuts = spec["cut"]
+            if isinstance(cuts, Mapping):
+                cuts = [cuts]
+            if isinstance(cuts, str) or not isinstance(cuts, Sequence) or \
+                    not all(isinstance(c, Mapping) for c in cuts):
+                raise InputError("'cut' must be a list of tables ([[cut]])")
+            mand = [c for c in cuts if c.get("positive", _CUT_POSITIVE) == _CUT_POSITIVE]
+            if len(mand) != 1:
+                raise InputError(
+                    f"'cut' holds {len(mand)} cuts with positive = {_CUT_POSITIVE!r} "
+                    f"(names {[str(c.get('name', '?')) for c in mand]}); the mandible cut must "
+                    "be exactly one")
+            spec = mand[0]
+        body = dict(spec)
+        body.setdefault("segment", _CUT_SEGMENT)
+        body.setdefault("positive", _CUT_POSITIVE)
+        cut_name = body.get("name", name or "mandible_cut")
+        if not isinstance(cut_name, str) or not cut_name:
+            raise InputError(f"'name' must be a non-empty string, got {cut_name!r}")
+        if "description" in body and not isinstance(body["description"], str):
+            raise InputError(f"'description' must be a string, got {body['description']!r}")
+        refs = _reference_landmarks(landmarks)
+        try:
+            cut = _cut_from_spec(cut_name, body, refs)
+        except InputError as exc:
+            if "unknown reference point" in str(exc) and not refs:
+                raise InputError(f"{exc} (a landmark-relative cut needs the face landmarks: "
+                                 "pass landmarks=, or --face face.vtp)") from None
+            raise
+        return _check_mandible_cut(cut, f"cut {cut_name!r}")
+    except InputError as exc:
+        msg = str(exc)
+        raise InputError(msg if msg.startswith(source) else f"{source}: {msg}") from None
+
+
+def _read_cut_file(path: str | os.PathLike) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise VolumeReadError(f"mandible cut file {p}: no such file")
+    suffix = p.suffix.lower()
+    if suffix not in (".json", ".toml"):
+        raise FormatError(f"mandible cut file {p}: unknown extension {suffix!r}; use .json or "
+                          ".toml")
+    try:
+        text = p.read_text("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VolumeReadError(f"mandible cut file {p}: cannot be read ({exc})") from None
+    import tomllib
+
+    try:
+        data = json.loads(text) if suffix == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise FormatError(f"mandible cut file {p}: not valid {suffix[1:].upper()} ({exc})") \
+            from None
+    return data
+
+
+def read_mandible_cut(path: str | os.PathLike, *, landmarks: Mapping[str, Any] | None = None
+                      ) -> Cut:
+    """Read a hand-written mandible cut (``.json`` or ``.toml``).
+
+    The schema is the surgery plan's ``[[cut]]`` table
+    (:mod:`pipeline.surgery`), so the same table serves both stages; in TOML::
+
+        name = "jaw"                             # optional (default: the file's stem)
+        point = [0.0, -60.0, -52.0]              # LPS mm, or {landmark = "stomion",
+                                                 #   offset_mm = [0, 0, 3]}, {between, t}
+        normal = [0.0, 0.0, -1.0]                # points into the mandible (here: down)
+        bounds = [{point = [0.0, 10.0, 0.0], normal = [0.0, -1.0, 0.0]}]  # optional
+        # segment = "skull", positive = "mandible" are implied
+
+    The mandible is the intersection of ``(x - point) . normal > 0`` with
+    every bound. A plan file (or any file with a ``cut`` list) works too:
+    its one cut with ``positive = "mandible"`` is used (the other keys are
+    ignored). JSON: the same keys, e.g. ``{"point": [0, -60, -52],
+    "normal": [0, 0, -1]}``.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.json`` or ``.toml`` file.
+    landmarks : mapping name -> (3,), optional
+        Reference points for ``{landmark = ...}`` specs (the face landmarks).
+
+    Returns
+    -------
+    pipeline.surgery.Cut
+
+    Raises
+    ------
+    VolumeReadError
+        No such file.
+    FormatError
+        Not valid JSON/TOML, or another extension.
+    InputError
+        A malformed cut (:func:`mandible_cut_from_spec`); the message names
+        the file and the key.
+    """
+    return _load_mandible_cut(path, landmarks)[0]
+
+
+def _load_mandible_cut(obj: Any, landmarks: Mapping[str, Any] | None
+                       ) -> tuple[Cut, str, Any]:
+    """(cut, source, spec as written) from a Cut, a mapping or a file path."""
+    from ..surgery._segments import Cut
+
+    if isinstance(obj, Cut):
+        return _check_mandible_cut(obj, f"mandible cut {obj.name!r}"), "Cut", obj.to_json()
+    if isinstance(obj, Mapping):
+        data, source, name = obj, "mandible_cut", None
+    elif isinstance(obj, (str, os.PathLike)):
+        data, source, name = _read_cut_file(obj), f"mandible cut file {Path(obj)}", Path(obj).stem
+    else:
+        raise InputError(f"mandible_cut must be a pipeline.surgery.Cut, a mapping or a "
+                         f".json/.toml path; got {type(obj).__name__}")
+    cut = mandible_cut_from_spec(data, landmarks=landmarks, source=source, name=name)
+    spec = data
+    if "cut" in data:  # of a plan, keep only the mandible cut
+        cuts = data["cut"] if isinstance(data["cut"], Sequence) else [data["cut"]]
+        spec = {"cut": [c for c in cuts if c.get("positive", _CUT_POSITIVE) == _CUT_POSITIVE]}
+    return cut, (source if isinstance(obj, Mapping) else str(Path(obj))), _jsonable(spec)
+
+
+def _jsonable(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist")
+                                 else str(o)))
+
+
+def _apply_mandible_cut(mesh: SurfaceMesh, cut: Cut, source: str, spec: Any) -> dict:
+    """Set ``segment`` to the cut region (in place); the field-data record of the cut."""
+    pts = mesh.points
+    depth = cut.depth(pts)
+    inside = depth > 0.0  # Cut.inside, the surgery stage's rule
+    n_in, n = int(inside.sum()), len(pts)
+    d = cut.plane.signed_distance(pts)
+    where = f"mandible cut {cut.name!r} ({source})"
+    if n_in == 0:
+        raise InputError(
+            f"{where} selects no vertex of the skull surface: no vertex lies inside its region "
+            f"(deepest vertex {depth.max():.1f} mm outside; plane signed distances "
+            f"{d.min():.1f} .. {d.max():.1f} mm); move the plane or flip the normal")
+    if n_in == n:
+        raise InputError(
+            f"{where} selects every vertex of the skull surface ({n}): the whole skull lies "
+            f"inside its region (plane signed distances {d.min():.1f} .. {d.max():.1f} mm); "
+            "move the plane or flip the normal")
+    seg = inside.astype(np.uint8)
+    mesh.point_data["segment"] = seg
+    ts = seg[mesh.triangles]
+    kerf = int(np.count_nonzero(ts.min(axis=1) != ts.max(axis=1)))
+    return dict(cut.to_json(), source=source, spec=spec, mandible_vertices=n_in,
+                skull_vertices=n - n_in, kerf_triangles=kerf,
+                kerf_rule="per vertex (depth > 0), no triangle split; triangles spanning the "
+                          "cut are the saw kerf (as in pipeline.surgery.cut_skull)")
+
+
 def skull_surface(
     ct: Volume,
     *,
@@ -99,6 +367,8 @@ def skull_surface(
     min_island_fraction: float = 0.01,
     target_triangles: int | None = 60000,
     step_mm: float | None = 2.0,
+    mandible_cut: Cut | Mapping[str, Any] | str | os.PathLike | None = None,
+    landmarks: Mapping[str, Any] | None = None,
     warn: list | None = None,
 ) -> SurfaceMesh:
     """Extract the skull (and mandible) surface from a CT.
@@ -110,7 +380,9 @@ def skull_surface(
     threshold : float
         Bone iso-level in the CT's units (HU: 200, see the segmentation docs).
     labels : Volume, optional
-        Reference labels on the CT grid (4 skull, 5 mandible) for ``segment``.
+        Reference labels on the CT grid (4 skull, 5 mandible) for ``segment``;
+        they take precedence over ``mandible_cut`` (which is then ignored
+        with a warning).
     min_island_fraction : float
         Components smaller than this share of the largest are dropped.
     target_triangles : int or None
@@ -118,6 +390,13 @@ def skull_surface(
     step_mm : float or None
         Marching-cubes step in mm (rounded to whole voxels, at least one);
         None: every voxel.
+    mandible_cut : pipeline.surgery.Cut, mapping or path, optional
+        The user's cut of the mandible (module docstring): a ``Cut`` with
+        segment "skull" and positive "mandible", a cut spec mapping
+        (:func:`mandible_cut_from_spec`) or a ``.json``/``.toml`` file
+        (:func:`read_mandible_cut`). Read and checked before any work.
+    landmarks : mapping name -> (3,) or name -> {"position": (3,)}, optional
+        Reference points of a landmark-relative cut (the face landmarks, mm).
     warn : list, optional
         Receives warnings.
 
@@ -125,16 +404,25 @@ def skull_surface(
     -------
     SurfaceMesh
         World LPS points (mm), outward-oriented triangles, point data
-        ``segment`` (uint8, 0 skull, 1 mandible) and ``component``.
+        ``segment`` (uint8, 0 skull, 1 mandible) and ``component``; field
+        data ``skull`` with ``mandible_from`` ("labels", "cut",
+        "components", "none") and, for a cut, ``mandible_cut``.
 
     Raises
     ------
     GeometryError
         When no voxel reaches the bone threshold (empty bone class).
+    InputError
+        A malformed cut, or one that selects no vertex or every vertex of
+        the skull surface (the message names the cut and its source).
+    VolumeReadError, FormatError
+        A cut file that is missing or not valid JSON/TOML.
     """
     from skimage.measure import marching_cubes
 
     warn = [] if warn is None else warn
+    # the cut first: a bad file must fail before the marching cubes
+    cut = _load_mandible_cut(mandible_cut, landmarks) if mandible_cut is not None else None
     v = to_lps_grid(ct)
     a = np.asarray(v.array, np.float32)
     if a.ndim != 3:
@@ -191,6 +479,11 @@ def skull_surface(
             segment[hit] = (lq[hit] == 5).astype(np.uint8)
             undecided &= ~hit
         how = "labels"
+        if cut is not None:
+            warn.append(f"mandible cut {cut[0].name!r} ({cut[1]}) ignored: the label volume "
+                        "decides the mandible (labels > cut > components)")
+    elif cut is not None:
+        how = "cut"  # applied to the final (decimated) vertices below
     elif len(keep) >= 2:
         cents = {c: np.mean(pts[comp == c], axis=0) for c in keep[:3] if np.any(comp == c)}
         skull_c = keep[0]
@@ -202,7 +495,8 @@ def skull_surface(
             how = "components"
     if how == "none":
         warn.append("mandible not separable (no labels and not a separate bone component): "
-                    "segment is 0 everywhere; give a label volume or cut it by hand")
+                    "segment is 0 everywhere; give a label volume or cut it by hand "
+                    "(mandible_cut=, facefem skull/acquire --mandible-cut FILE)")
     if dropped:
         warn.append(f"skull: {dropped} bone voxels in small islands removed")
     mesh = SurfaceMesh(pts, faces, {"segment": segment, "component": comp.astype(np.int32)},
@@ -211,6 +505,8 @@ def skull_surface(
     if target_triangles is not None and len(faces) > target_triangles:
         mesh = decimate_quadric(mesh, int(target_triangles))
         mesh.field_data["skull"]["decimated_to_triangles"] = int(len(mesh.triangles))
+    if how == "cut":
+        mesh.field_data["skull"]["mandible_cut"] = _apply_mandible_cut(mesh, *cut)
     return mesh
 
 

@@ -19,6 +19,7 @@ from ._edges import EdgeParameters, canny_edges, normalised_intensity
 from ._face import FaceGrid, face_grid, grid_mesh
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
 from ._mesh import SurfaceMesh, check_uv_triangulation
+from ._mutual_information import refine_mutual_information
 from ._orient import to_lps_grid
 from ._rangescan import (
     RangeImage,
@@ -132,6 +133,8 @@ def register_cryo(
     kind: str = "similarity",
     names: list[str] | None = None,
     channels: list[int] | None = None,
+    refine: str | None = None,
+    refine_options: dict[str, Any] | None = None,
 ) -> tuple[RegistrationResult, Volume, np.ndarray]:
     """Fit cryo -> CT from fiducials and resample the cryosection onto the CT grid.
 
@@ -145,17 +148,39 @@ def register_cryo(
         Fiducials in the CT and cryosection frames (mm).
     channels : list of int, optional
         Resample only these channels (``[2]``: the blue channel the range scan uses).
+    refine : {None, "mi"}
+        ``"mi"``: refine the fiducial fit by mutual information
+        (:func:`refine_mutual_information`; needs ``itk-registration``). The
+        refinement is of the same ``kind`` as the fit unless
+        ``refine_options`` says otherwise; a rejected refinement keeps the
+        fiducial fit and adds a warning.
+    refine_options : dict, optional
+        Keyword arguments of :func:`refine_mutual_information` (``kind``,
+        ``channel``, ``shrink_factors``, ``sampling``, ``iterations``, ...).
 
     Returns
     -------
     registration : RegistrationResult
+        A :class:`MIRefinement` when ``refine`` is given.
     cryo_on_ct : Volume
         The cryosection on the CT grid (clipped to it; outside the
         cryosection: its background colour).
     inside : (Z, Y, X) bool ndarray
         CT voxels covered by the cryosection.
     """
+    if refine not in (None, "mi"):
+        raise InputError(f"refine must be None or 'mi'; got {refine!r}")
+    opts = dict(refine_options or {})
+    if refine is None and opts:
+        raise InputError("refine_options given without refine='mi'")
+    for key in ("fixed_points", "moving_points"):
+        if key in opts:
+            raise InputError(f"refine_options must not contain {key!r}: the fiducials are used")
     reg = register_points(fixed, moving, kind=kind, names=names)
+    if refine == "mi":
+        opts.setdefault("kind", reg.kind)
+        reg = refine_mutual_information(ct, cryo, reg, fixed_points=fixed, moving_points=moving,
+                                        **opts)
     resampled, inside = resample_onto(cryo, ct, reg.matrix, channels=channels)
     cover = float(inside.mean())
     if cover < 0.5:

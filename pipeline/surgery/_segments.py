@@ -125,6 +125,17 @@ def _apply_cuts(base: np.ndarray, points: np.ndarray, names: list[str],
             d = cut.plane.signed_distance(points[member])
             n_in = int(inside.sum())
             if n_in == 0:
+                if cut.positive in names:
+                    region = cut.inside(points)
+                    owner = ids[region]
+                    if region.any() and np.all(owner == names.index(cut.positive)):
+                        # e.g. the acquisition's --mandible-cut already made this region
+                        # the mandible: the plan repeats it
+                        raise InputError(
+                            f"cut {cut.name!r} finds no {cut.segment!r} in its region: the "
+                            f"region is already segment {cut.positive!r} (skull.vtp came with "
+                            f"it, e.g. from a mandible cut in the acquisition); drop this cut "
+                            "from the plan")
                 raise InputError(
                     f"cut {cut.name!r} misses segment {cut.segment!r}: no vertex of it lies on the "
                     f"positive side of the cut region (plane signed distances "

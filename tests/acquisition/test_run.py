@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.acquisition import acquire, run_acquisition, segment_command
+from pipeline.acquisition import LANDMARK_NAMES, acquire, run_acquisition, segment_command
 from pipeline.errors import InputError, OutputError
 
 
@@ -99,11 +99,33 @@ def test_a_cryo_without_fiducials_is_refused(phantom_small, tmp_path):
 
 @pytest.mark.slow
 def test_headsq_whole_chain_with_picture(headsq_path, tmp_path):
-    res = acquire(headsq_path, tmp_path / "model", target_vertices=5000)
+    # headsq's teeth touch: its jaw comes from a hand-placed cut, below the occlusal level
+    # (3 mm above the stomion) and in front of the spine (45 mm behind it)
+    cut = tmp_path / "jaw.toml"
+    cut.write_text('point = {landmark = "stomion", offset_mm = [0.0, 0.0, 3.0]}\n'
+                   'normal = [0.0, 0.0, -1.0]\n'
+                   'bounds = [{point = {landmark = "stomion", offset_mm = [0.0, 45.0, 0.0]}, '
+                   'normal = [0.0, -1.0, 0.0]}]\n')
+    res = acquire(headsq_path, tmp_path / "model", target_vertices=5000, mandible_cut_path=cut)
     out = tmp_path / "model"
     assert res.scan.summary()["sector_unrepaired_holes"] == 0
     for name in ("pronasale", "stomion", "pogonion"):
         assert name in res.face.field_data["landmarks"]
+    # the cut reaches skull.vtp and labels.vti: bone voxels are mandible exactly in the region
+    st = np.asarray(res.face.field_data["landmarks"]["stomion"]["position"])
+    assert res.skull.field_data["skull"]["mandible_from"] == "cut"
+    from pipeline.io import read_volume
+
+    lab = read_volume(out / "labels.vti")
+    zyx = np.argwhere(np.isin(lab.array, (4, 5)))
+    w = lab.index_to_world(zyx[:, ::-1].astype(float))
+    region = (w[:, 2] < st[2] + 3.0) & (w[:, 1] < st[1] + 45.0)
+    is_mand = lab.array[tuple(zyx.T)] == 5
+    np.testing.assert_array_equal(is_mand, region)
+    assert 0.02 < is_mand.mean() < 0.5
+    seg = res.skull.point_data["segment"]
+    p = res.skull.points
+    np.testing.assert_array_equal(seg == 1, (p[:, 2] < st[2] + 3.0) & (p[:, 1] < st[1] + 45.0))
     pic = out / "face_skull.png"
     if not pic.is_file():  # skipping is not passing: under CI a missing renderer fails
         import os
@@ -140,19 +162,9 @@ def test_full_phantom_acceptance(tmp_path):
     d_skull = ph.bone_distance(res.skull.points)
     assert np.sqrt(np.mean(d_skull**2)) < voxel
     lm = res.face_full.field_data["landmarks"]
-    for name in ("glabella", "nasion", "pronasale", "subnasale", "labrale_superius", "stomion",
-                 "labrale_inferius", "pogonion", "menton"):
+    for name in LANDMARK_NAMES:  # every one, the eye and mouth corners included
         err = np.linalg.norm(np.subtract(lm[name]["position"], ph.truth["landmarks"][name]))
         assert err < 2 * voxel, (name, err)
-    # the mouth corners against the phantom's anatomy: the ends of its mouth slit (its
-    # truth's cheilion is a guess projected onto the skin, ~4.5 mm lateral of them)
-    from _acq_helpers import mouth_commissures
-
-    for name, p in mouth_commissures(ph).items():
-        err = np.linalg.norm(np.subtract(lm[name]["position"], p))
-        assert err < 2 * voxel, (name, err)
-    for name in ("endocanthion_l", "endocanthion_r", "exocanthion_l", "exocanthion_r"):
-        assert name not in lm and any(f"landmark {name} not found" in w for w in res.warnings)
     assert res.quality["n_flipped"] == 0 and res.quality["n_below_10deg"] == 0
     assert abs(res.face.n_points - 20000) <= 200
     assert res.timings["total"] < 60.0

@@ -54,6 +54,17 @@ def test_plane_missing_the_segment_names_the_cut():
             cut_skull(pts, tris, None, [Cut("far", "skull", HalfSpace(p, [1, 0, 0]), "x")])
 
 
+def test_a_cut_repeating_an_existing_mandible_says_so():
+    # skull.vtp already has the region as mandible (an acquisition --mandible-cut): the
+    # plan's skull -> mandible cut there finds no skull; the error says why
+    pts, tris = _grid_mesh()
+    base = (pts[:, 0] > 4.5).astype(int)
+    cut = Cut("jaw", "skull", HalfSpace([4.5, 0, 0], [1, 0, 0]), positive="mandible")
+    with pytest.raises(InputError, match="cut 'jaw' finds no 'skull' in its region: the "
+                                         "region is already segment 'mandible'"):
+        cut_skull(pts, tris, base, [cut])
+
+
 def test_unknown_segment_suggests_close_names():
     pts, tris = _grid_mesh()
     with pytest.raises(InputError, match="did you mean 'mandible'"):
