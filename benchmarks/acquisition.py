@@ -35,9 +35,6 @@ from pipeline.acquisition import (  # noqa: E402
 from pipeline.acquisition._stages import reduce_face  # noqa: E402
 from sample_volumes import make_phantom  # noqa: E402
 
-sys.path.insert(0, str(ROOT / "tests" / "acquisition"))
-from _acq_helpers import mouth_commissures  # noqa: E402
-
 
 def main() -> None:
     ap = argparse.ArgumentParser()
@@ -90,13 +87,10 @@ def main() -> None:
     out(f"- skull: RMS distance to the true bone {np.sqrt(np.mean(d_skull**2)):.3f} mm "
         f"({np.sqrt(np.mean(d_skull**2)) / voxel:.2f} voxel)")
     out("- landmarks (mm): " + ", ".join(f"{k} {v:.1f}" for k, v in errs.items()))
-    corners = mouth_commissures(ph)
-    out("- cheilion against the ends of the phantom's mouth slit (its anatomical commissures; "
-        "the truth's cheilion is a guess projected onto the skin, "
-        f"{np.linalg.norm(np.subtract(truth['cheilion_l'], corners['cheilion_l'])):.1f} mm "
-        "from them) (mm): " + ", ".join(
-            f"{k} {np.linalg.norm(np.subtract(lm[k]['position'], p)):.1f}"
-            for k, p in corners.items() if k in lm))
+    mouth = res.face.field_data.get("mouth", {})
+    if mouth.get("split"):
+        out(f"- lips split along the lip line: {len(mouth['path_vertices'])} vertices, "
+            f"{mouth['length_mm']:.1f} mm from corner to corner")
     missing = sorted(set(truth) - set(lm))
     if missing:
         out(f"- not detected (need a landmark file): {', '.join(missing)}")

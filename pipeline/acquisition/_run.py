@@ -280,7 +280,9 @@ def run_acquisition(
 
     report(0.6, f"adaptive mesh reduction to {target_vertices} vertices")
     t = time.perf_counter()
-    face, quality = reduce_face(scan, full, int(target_vertices))
+    mw: list[str] = []
+    face, quality = reduce_face(scan, full, int(target_vertices), warn=mw)
+    warns += [f"face mesh: {w}" for w in mw]
     timings["mesh_reduction"] = time.perf_counter() - t
 
     report(0.7, "skull surface")
@@ -474,7 +476,7 @@ def rangescan_command(
     write_range_image(scan, out)
     full.write(out / "face_full.vtp")
     if target_vertices is not None:
-        face, _ = reduce_face(scan, full, int(target_vertices))
+        face, _ = reduce_face(scan, full, int(target_vertices), warn=scan.warnings)
         face.write(out / "face.vtp")
         return scan, face
     return scan, full

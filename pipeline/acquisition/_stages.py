@@ -19,6 +19,7 @@ from ._edges import EdgeParameters, canny_edges, normalised_intensity
 from ._face import FaceGrid, face_grid, grid_mesh
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
 from ._mesh import SurfaceMesh, check_uv_triangulation
+from ._mouth import split_mouth
 from ._mutual_information import refine_mutual_information
 from ._orient import to_lps_grid
 from ._rangescan import (
@@ -339,18 +340,24 @@ def face_surface(
 
 def reduce_face(
     scan: RangeScanResult, full: SurfaceMesh, target_vertices: int = 20000, *,
-    method: str = "adaptive",
+    method: str = "adaptive", mouth: bool = True, warn: list | None = None,
 ) -> tuple[SurfaceMesh, dict[str, Any]]:
-    """Reduce the face mesh and check that it is a valid (u, v) triangulation.
+    """Reduce the face mesh, split the lips, check that it is a valid (u, v) triangulation.
 
     Parameters
     ----------
     method : {"adaptive", "regular"}
+    mouth : bool
+        Split the lips along the lip line (:func:`split_mouth`) when stomion
+        and both cheilions are known; else the lips stay joined (a warning).
+    warn : list, optional
+        Receives the reason when the mouth is not split.
 
     Returns
     -------
     mesh : SurfaceMesh
-        Landmark vertices are kept (adaptive) and ``landmark_id`` carried over.
+        Landmark vertices are kept (adaptive) and ``landmark_id`` carried over;
+        point data ``lip_margin`` and field data ``mouth`` when split.
     quality : dict
         :func:`check_uv_triangulation` summary (min angle, angles < 10 deg...).
 
@@ -377,5 +384,9 @@ def reduce_face(
         for d in lm.values():
             ids[d["vertex"]] = d["id"]
         red.point_data["landmark_id"] = ids
+    if mouth:
+        red = split_mouth(red, scan.grid, warn=warn)
+        if "mouth" in red.field_data:
+            q = check_uv_triangulation(red)
     red.field_data["uv_quality"] = q
     return red, q

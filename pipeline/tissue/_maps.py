@@ -555,7 +555,7 @@ def default_maps(face: Surface, uv: np.ndarray, table: TissueTable, *,
             guessed.append(f"eye_{side}")
             eyes.append(nasion + (sgn * 32.0, -8.0))
 
-    bnd = boundary_vertices(tris, len(uv))
+    bnd = boundary_vertices(tris, len(uv), uv)  # the outer border, not the mouth slit
     rigid = np.zeros(len(uv), bool)
     if bnd.any():
         d, _ = cKDTree(uv[bnd]).query(uv)

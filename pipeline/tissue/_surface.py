@@ -166,10 +166,29 @@ def vertex_neighbours(n: int, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return i[order], j[order]
 
 
-def boundary_vertices(tris: np.ndarray, n: int) -> np.ndarray:
-    """(N,) bool: vertices on an edge used by exactly one triangle."""
+def boundary_vertices(tris: np.ndarray, n: int, uv: np.ndarray | None = None) -> np.ndarray:
+    """(N,) bool: vertices on an edge used by exactly one triangle.
+
+    With ``uv``, only the outer boundary: the boundary loop whose (u, v)
+    bounding box is largest; inner boundaries (the mouth slit between the
+    lips) are left out.
+    """
     e = np.sort(np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]]), axis=1)
     uniq, count = np.unique(e, axis=0, return_counts=True)
+    be = uniq[count == 1]
     out = np.zeros(n, bool)
-    out[uniq[count == 1].ravel()] = True
+    if uv is None or len(be) == 0:
+        out[be.ravel()] = True
+        return out
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    g = coo_matrix((np.ones(len(be)), (be[:, 0], be[:, 1])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    verts = np.unique(be)
+    loops = lab[verts]
+    uv = np.asarray(uv, float)
+    ext = {int(c): float(np.ptp(uv[verts[loops == c]], axis=0).prod()) for c in np.unique(loops)}
+    outer = max(ext, key=ext.get)
+    out[verts[loops == outer]] = True
     return out

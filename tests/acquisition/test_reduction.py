@@ -70,7 +70,9 @@ def headsq_meshes(headsq_scan):
 def test_reduced_meshes_are_valid_uv_triangulations(headsq_meshes):
     full, meshes = headsq_meshes
     for n, (ada, reg) in meshes.items():
-        assert abs(ada.n_points - n) <= 0.01 * n
+        twins = int((ada.point_data["lip_margin"] == 2).sum())  # the lower lip's margin
+        assert ada.field_data["mouth"]["n_twins"] == twins > 0
+        assert abs(ada.n_points - twins - n) <= 0.01 * n
         assert abs(reg.n_points - n) < 0.02 * n
         qa = check_uv_triangulation(ada)
         assert check_uv_triangulation(reg)["n_flipped"] == 0
@@ -78,8 +80,13 @@ def test_reduced_meshes_are_valid_uv_triangulations(headsq_meshes):
         # shape: the adaptive mesh has no angle below 5 degrees, and almost none below 10
         assert qa["min_angle"] > 5.0
         assert qa["n_below_10deg"] <= 0.002 * qa["n_triangles"]
-        # the (u, v) triangulation covers the full parameter rectangle exactly
-        area = _uv_area(ada)
+        # the (u, v) triangulation covers the full parameter rectangle exactly, but for the
+        # mouth slit: with the lower lip's twins back on their upper originals, exactly
+        inner = ada.field_data["mouth"]["path_vertices"][1:-1]
+        uv = ada.uv.copy()
+        uv[ada.point_data["lip_margin"] == 2] = uv[inner]
+        area = _uv_area(SurfaceMesh(ada.points, ada.triangles, {"uv": uv}))
+        assert _uv_area(ada) < area
         box = np.ptp(full.uv, axis=0).prod()
         assert area == pytest.approx(box, rel=1e-9)
         # landmark vertices are kept and labelled

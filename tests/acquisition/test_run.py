@@ -45,14 +45,20 @@ def test_face_vtp_round_trips_uv_and_landmarks(phantom_model):
     np.testing.assert_array_equal(arr["triangles"], res.face.triangles)
     for name in ("u", "v", "uv", "theta", "range_mm", "repaired", "landmark_id"):
         assert name in arr["point_data"], name
-    np.testing.assert_allclose(arr["point_data"]["u"],
-                               res.scan.grid.mean_radius * arr["point_data"]["theta"])
-    np.testing.assert_allclose(arr["point_data"]["v"], arr["points"][:, 2])
+    # u = R theta, v = z (DESIGN.md); the lower lip's twins sit 0.02 mm off their originals
+    # in (u, v), so that point location never confuses the two lips
+    twin = arr["point_data"]["lip_margin"] == 2
+    assert twin.sum() == res.face.field_data["mouth"]["n_twins"] > 0
+    du = arr["point_data"]["u"] - res.scan.grid.mean_radius * arr["point_data"]["theta"]
+    dv = arr["point_data"]["v"] - arr["points"][:, 2]
+    np.testing.assert_allclose(du[~twin], 0.0, atol=1e-9)
+    np.testing.assert_allclose(dv[~twin], 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.hypot(du[twin], dv[twin]), 0.02, rtol=1e-6)
     lm = field_json(poly, "landmarks")
     assert lm["pronasale"]["source"] == "auto"
     ids = arr["point_data"]["landmark_id"]
     assert ids[lm["pronasale"]["vertex"]] == lm["pronasale"]["id"]
-    assert abs(res.face.n_points - 3000) <= 30  # sliver removal may take off a few
+    assert abs(res.face.n_points - twin.sum() - 3000) <= 30  # sliver removal takes a few
 
 
 def test_registration_json_and_the_cryo_face(phantom_model, phantom_small):

@@ -67,6 +67,10 @@ def test_jaw_rotation_on_the_phantom_opens_the_mouth(phantom_model, tmp_path):
 
     assert gap("post_mm") - gap("pre_mm") > 5.0
     assert rows["nasion"]["total_mm"] < 0.1
+    # the lips are split along the lip line: the lower lip goes with the jaw, the upper
+    # lip stays (with the lips joined it was dragged 4.3 mm down)
+    assert rows["labrale_inferius"]["total_mm"] > 15.0
+    assert rows["labrale_superius"]["total_mm"] < 1.0
     assert not [w for w in out["warnings"] if "intersects" in w]
     # the post-op model's condylar axis is the truth's (the condyles do not move)
     axis = json.loads((tmp_path / "jaw" / "model" / "condylar_axis.json").read_text())
