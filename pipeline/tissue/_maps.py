@@ -307,12 +307,62 @@ def locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Triangle containing each pixel centre and its barycentric coordinates.
 
+    A pixel centre on an edge or vertex shared by several triangles takes the
+    one of largest index.
+
     Returns
     -------
     tri : (H*W,) int
         -1 for pixels off the mesh.
     bary : (H*W, 3) float
     """
+    q = _pixel_uv(canvas)
+    tri_of = np.full(len(q), -1, np.int64)
+    bary = np.zeros((len(q), 3))
+    h, w = canvas.shape
+    a, b, c = uv[tris[:, 0]], uv[tris[:, 1]], uv[tris[:, 2]]
+    # candidates: the pixels of each triangle's (u, v) box, one pixel wider on each side
+    # (covers the rounding of pixel_to_uv and the tolerance of the inside test)
+    corners = np.stack([a, b, c], 1)
+    row_a, col_a = uv_to_pixel(corners.max(axis=1)[:, 0], corners.max(axis=1)[:, 1],
+                               canvas.extent, canvas.shape)
+    row_b, col_b = uv_to_pixel(corners.min(axis=1)[:, 0], corners.min(axis=1)[:, 1],
+                               canvas.extent, canvas.shape)
+    with np.errstate(invalid="ignore"):
+        r0 = np.clip(np.floor(np.minimum(row_a, row_b)) - 1, 0, h - 1)
+        r1 = np.clip(np.ceil(np.maximum(row_a, row_b)) + 1, -1, h - 1)
+        c0 = np.clip(np.floor(np.minimum(col_a, col_b)) - 1, 0, w - 1)
+        c1 = np.clip(np.ceil(np.maximum(col_a, col_b)) + 1, -1, w - 1)
+    fin = np.isfinite(r0 + r1 + c0 + c1)
+    nr = np.where(fin, r1 - r0 + 1, 0).clip(0).astype(np.int64)
+    nc = np.where(fin, c1 - c0 + 1, 0).clip(0).astype(np.int64)
+    n = nr * nc
+    if n.sum() == 0:
+        return tri_of, bary
+    cand = np.repeat(np.arange(len(tris)), n)
+    k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    pix = ((r0[cand].astype(np.int64) + k // nc[cand]) * w
+           + c0[cand].astype(np.int64) + k % nc[cand])
+    pa, pb, pc = a[cand], b[cand], c[cand]
+    e1, e2 = pb - pa, pc - pa
+    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
+    d = q[pix] - pa
+    l1 = (d[:, 0] * (pc[:, 1] - pa[:, 1]) - (pc[:, 0] - pa[:, 0]) * d[:, 1]) / det
+    l2 = ((pb[:, 0] - pa[:, 0]) * d[:, 1] - d[:, 0] * (pb[:, 1] - pa[:, 1])) / det
+    l0 = 1 - l1 - l2
+    inside = (l0 >= -1e-9) & (l1 >= -1e-9) & (l2 >= -1e-9)
+    pix, cand, lam = pix[inside], cand[inside], np.stack([l0, l1, l2], 1)[inside]
+    order = np.lexsort((cand, pix))
+    pix, cand, lam = pix[order], cand[order], lam[order]
+    last = np.r_[pix[1:] != pix[:-1], True]
+    tri_of[pix[last]] = cand[last]
+    bary[pix[last]] = lam[last]
+    return tri_of, bary
+
+
+def _reference_locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`locate_pixels` by the previous k-d tree search over centroids (the baseline)."""
     q = _pixel_uv(canvas)
     tri_of = np.full(len(q), -1, np.int64)
     bary = np.zeros((len(q), 3))

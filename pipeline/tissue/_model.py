@@ -55,10 +55,11 @@ from ._maps import (
     maps_from_vtp,
     read_map_image,
 )
-from ._raycast import TriangleLocator
+from ._raycast import TriangleLocator, _reference_intersect
 from ._stiffness import (
     AIR,
     BONE,
+    class_indicators,
     fill_air_fractions,
     fraction_lengths,
     sample_fractions,
@@ -77,6 +78,9 @@ FLAG_AIR = 1  # the spring was found leaving the head (more air than allowed)
 FLAG_REPAIRED = 2  # re-aimed (nearest skull point or cone search) after FLAG_AIR
 FLAG_RIGID = 4  # no soft tissue along the spring: stiffness is the cap
 FLAG_TEMPLATE = 8  # stiffness from template thicknesses (no label volume)
+
+# Largest total size of the cached class indicator volumes (float32), bytes.
+_MAX_INDICATOR_BYTES = 512 * 2**20
 
 
 @dataclasses.dataclass
@@ -315,9 +319,13 @@ class _SpringCheck:
         self.class_volume = None
         self.skin = table.classes.index("skin")
         self.bone_pv = max(labels.spacing) if labels is not None else 0.0
+        self.indicators = None
         if labels is not None and order == 1:
             arr = labels.array[..., 0] if labels.array.ndim == 4 else labels.array
             self.class_volume = table.label_lookup(arr, source="labels volume").astype(np.int8)
+            # the stage samples the same labels several times: keep the class indicator
+            # volumes unless they would be large (then they are rebuilt per call)
+            self.indicators = class_indicators(self.class_volume, max_bytes=_MAX_INDICATOR_BYTES)
         self.max_air_fraction, self.air_tol = max_air_fraction, air_tol
         self.face_loc, self.max_depth = face_loc, max_depth
 
@@ -330,7 +338,8 @@ class _SpringCheck:
             return template_run_lengths(length, self.table), zero, zero
         spring, piece, frac = sample_fractions(self.labels, self.table, starts, ends,
                                                step=self.step, order=self.order,
-                                               class_volume=self.class_volume)
+                                               class_volume=self.class_volume,
+                                               indicators=self.indicators)
         air_f = frac[:, AIR]
         w = piece[spring]
         raw_air = np.bincount(spring, weights=w * air_f, minlength=len(length))
@@ -377,17 +386,47 @@ class _SpringCheck:
         out |= np.einsum("ij,ij->i", d, inward) < -1e-6 * np.maximum(length, 1.0)
         out |= length > self.max_depth
         # crossing the face surface itself on the way to the skull
-        ok = length > 1e-3
-        if ok.any():
-            u = d[ok] / length[ok, None]
-            t2, _ = self.face_loc.intersect(starts[ok] + 1e-3 * u, u, length[ok])
-            hit = np.isfinite(t2) & (t2 < length[ok] - 2e-3)
-            out[np.flatnonzero(ok)[hit]] = True
+        out |= _crosses_face(self.face_loc, starts, ends)
         return out
 
     def check(self, starts, ends, inward):
         comp, raw_air, lead = self.compose(starts, ends)
         return comp, raw_air, self.leaves_head(starts, ends, inward, raw_air, lead)
+
+
+def _crosses_face(face_loc: TriangleLocator, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(S,) bool: the spring from ``starts`` (face nodes) to ``ends`` crosses the face mesh.
+
+    A hit counts from 1e-3 mm past the node (its own triangles meet the spring
+    only at the node) to 1e-3 mm before the anchor; springs shorter than
+    1e-3 mm never cross.
+    """
+    d = ends - starts
+    length = np.linalg.norm(d, axis=1)
+    out = np.zeros(len(length), bool)
+    ok = length > 1e-3
+    if ok.any():
+        u = d[ok] / length[ok, None]
+        # the first hit t2 (from the shifted start) before length - 2e-3, as in
+        # _reference_crosses_face
+        cross = face_loc.any_hit(starts[ok] + 1e-3 * u, u, length[ok] - 2e-3)
+        out[np.flatnonzero(ok)[cross]] = True
+    return out
+
+
+def _reference_crosses_face(face_loc: TriangleLocator, starts: np.ndarray, ends: np.ndarray
+                            ) -> np.ndarray:
+    """:func:`_crosses_face` by the previous search (:func:`._raycast._reference_intersect`)."""
+    d = ends - starts
+    length = np.linalg.norm(d, axis=1)
+    out = np.zeros(len(length), bool)
+    ok = length > 1e-3
+    if ok.any():
+        u = d[ok] / length[ok, None]
+        t2, _ = _reference_intersect(face_loc, starts[ok] + 1e-3 * u, u, length[ok])
+        hit = np.isfinite(t2) & (t2 < length[ok] - 2e-3)
+        out[np.flatnonzero(ok)[hit]] = True
+    return out
 
 
 def _cone_directions(inward: np.ndarray, tilts_deg=(20.0, 40.0, 60.0), n_azimuth: int = 8):

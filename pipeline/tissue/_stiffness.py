@@ -51,6 +51,7 @@ from ._table import TissueTable
 __all__ = [
     "sample_classes",
     "sample_fractions",
+    "class_indicators",
     "fill_air",
     "fill_air_fractions",
     "fraction_lengths",
@@ -119,7 +120,8 @@ def sample_classes(labels: Volume, table: TissueTable, starts: np.ndarray, ends:
 
 def sample_fractions(labels: Volume, table: TissueTable, starts: np.ndarray, ends: np.ndarray,
                      *, step: float, order: int = 1,
-                     class_volume: np.ndarray | None = None
+                     class_volume: np.ndarray | None = None,
+                     indicators: list | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fraction of each class at the piece midpoints of each segment (partial volume).
 
@@ -132,6 +134,9 @@ def sample_fractions(labels: Volume, table: TissueTable, starts: np.ndarray, end
         of each class's indicator volume.
     class_volume : ndarray, optional
         ``table.label_lookup(labels.array)`` if already computed.
+    indicators : list, optional
+        ``class_indicators(class_volume)`` if already computed (for many calls
+        on the same labels).
 
     Returns
     -------
@@ -149,17 +154,47 @@ def sample_fractions(labels: Volume, table: TissueTable, starts: np.ndarray, end
     if not step > 0:
         raise InputError(f"step must be > 0 mm, got {step!r}")
     spring, piece, coords = _segment_samples(labels, starts, ends, step)
-    cv = class_volume if class_volume is not None else table.label_lookup(
-        _label_array(labels), source="labels volume").astype(np.int8)
+    if indicators is None:
+        cv = class_volume if class_volume is not None else table.label_lookup(
+            _label_array(labels), source="labels volume").astype(np.int8)
+        indicators = class_indicators(cv)
     out = np.zeros((len(spring), n_classes))
-    for c in np.unique(cv):
-        ind = (cv == c).astype(np.float32)
-        out[:, c] = ndimage.map_coordinates(ind, coords, order=1, mode="constant",
+    for c, ind in indicators:
+        out[:, c] = ndimage.map_coordinates(ind(), coords, order=1, mode="constant",
                                             cval=1.0 if c == AIR else 0.0, prefilter=False)
     # samples partly outside the grid: the missing share is air
     out[:, AIR] += np.clip(1.0 - out.sum(axis=1), 0.0, None)
     out /= out.sum(axis=1, keepdims=True)  # float32 indicators: make rows sum to 1 exactly
     return spring, piece, out
+
+
+def class_indicators(class_volume: np.ndarray, *, max_bytes: float | None = None) -> list:
+    """The indicator volume (float32, 1 inside) of each class present in ``class_volume``.
+
+    Parameters
+    ----------
+    class_volume : ndarray of int
+        Class index per voxel.
+    max_bytes : float, optional
+        Keep the volumes in memory only if together they take at most this
+        much; else each is computed again whenever it is asked for. None:
+        always computed on demand.
+
+    Returns
+    -------
+    list of (int, callable)
+        Class index and a function returning its indicator volume.
+    """
+    present = np.unique(class_volume)
+    keep = max_bytes is not None and 4.0 * class_volume.size * len(present) <= max_bytes
+    out = []
+    for c in present:
+        if keep:
+            ind = (class_volume == c).astype(np.float32)
+            out.append((int(c), lambda ind=ind: ind))
+        else:
+            out.append((int(c), lambda c=c: (class_volume == c).astype(np.float32)))
+    return out
 
 
 def fill_air_fractions(spring: np.ndarray, fractions: np.ndarray) -> np.ndarray:
@@ -230,8 +265,11 @@ def run_lengths(spring: np.ndarray, piece: np.ndarray, cls: np.ndarray, n_classe
 def fraction_lengths(spring: np.ndarray, piece: np.ndarray, fractions: np.ndarray) -> np.ndarray:
     """(S, C) summed length (mm) of each class along each segment from sample fractions."""
     w = (piece[spring])[:, None] * fractions
+    # per column, bincount adds the weights in sample order as np.add.at does (same sums),
+    # several times faster
     out = np.zeros((len(piece), fractions.shape[1]))
-    np.add.at(out, spring, w)
+    for c in range(fractions.shape[1]):
+        out[:, c] = np.bincount(spring, weights=w[:, c], minlength=len(piece))
     return out
 
 
