@@ -178,15 +178,26 @@ class RangeScanFilter(_ImageToX):
 
 
 class SkullFilter(_ImageToX):
-    """Bone isosurface (``Threshold`` in the CT's units, ``TargetTriangles``: 0 = none)."""
+    """Bone isosurface (``Threshold`` in the CT's units, ``TargetTriangles``: 0 = none).
+
+    ``AutomaticThreshold`` on: the bone threshold of :func:`segment_tissues`
+    (200 HU on a calibrated CT, the peak-calibrated or multi-Otsu bone
+    threshold otherwise), as ``facefem skull`` without ``--threshold``;
+    ``Threshold`` is then not used.
+    """
 
     def __init__(self) -> None:
         super().__init__(output="vtkPolyData")
         self._threshold = 200.0
+        self._automatic = False
         self._triangles = 60000
+        self.threshold_used: float | None = None  # of the last update
 
     def SetThreshold(self, v: float) -> None:  # noqa: N802
         self._set("_threshold", float(v))
+
+    def SetAutomaticThreshold(self, flag: bool) -> None:  # noqa: N802
+        self._set("_automatic", bool(flag))
 
     def SetTargetTriangles(self, n: int) -> None:  # noqa: N802
         self._set("_triangles", int(n))
@@ -194,12 +205,19 @@ class SkullFilter(_ImageToX):
     def request_data(self, request: Any, in_info: Any, out_info: Any) -> None:
         from vtkmodules.vtkCommonDataModel import vtkPolyData
 
-        from ..acquisition import skull_surface
+        from ..acquisition import SegmentationParameters, segment_tissues, skull_surface
 
         warn: list[str] = []
-        mesh = skull_surface(self._input_volume(in_info), threshold=self._threshold,
-                             target_triangles=self._triangles or None, warn=warn)
+        ct = self._input_volume(in_info)
+        thr = self._threshold
+        if self._automatic:
+            # as skull_command: no majority filter, only the class thresholds are used
+            thr = segment_tissues(ct, SegmentationParameters(majority_size=1)).thresholds[2]
+        mesh = skull_surface(ct, threshold=thr, target_triangles=self._triangles or None,
+                             warn=warn)
         mesh.field_data["warnings"] = warn
+        mesh.field_data["bone_threshold"] = float(thr)
+        self.threshold_used = float(thr)
         vtkPolyData.GetData(out_info).ShallowCopy(polydata_from_mesh(mesh))
 
 

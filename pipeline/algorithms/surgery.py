@@ -15,6 +15,9 @@ and two outputs: 0 the post-operative face (point arrays ``displacement``,
 the ratios and the warnings. Set the plan with :meth:`SetPlanFile` (a
 TOML/JSON path or a preset name) and the hinge axis with
 :meth:`SetCondylarAxis` (left and right condyle, mm).
+
+:class:`ModelSurgerySource` has no input: it reads a model folder as
+``facefem surgery`` does and gives the same two outputs.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import numpy as np
 
 from ._vtk import FaceFEMAlgorithm
 
-__all__ = ["SurgerySimulator"]
+__all__ = ["SurgerySimulator", "ModelSurgerySource"]
 
 
 class SurgerySimulator(FaceFEMAlgorithm):
@@ -55,7 +58,7 @@ class SurgerySimulator(FaceFEMAlgorithm):
         from vtkmodules.vtkCommonDataModel import vtkPolyData
 
         from ..errors import InputError
-        from ..io import field_json, polydata_from_arrays, polydata_to_arrays, set_field_json
+        from ..io import field_json, polydata_to_arrays
         from ..surgery import FaceModel, SoftTissue, load_plan, simulate_surgery
         from ..surgery._run import _landmarks_from_field, detect_condyles
 
@@ -93,21 +96,82 @@ class SurgerySimulator(FaceFEMAlgorithm):
         res = simulate_surgery(face, sa["points"], sa["triangles"], seg, tissue,
                                load_plan(self._plan_file), condylar_axis=axis,
                                use_boundary=self._use_boundary)
-        disp = res.displacement
-        face_out = polydata_from_arrays(res.face_post, triangles=face.triangles, point_data={
-            "u": uv[:, 0].copy(), "v": uv[:, 1].copy(), "displacement": disp,
-            "displacement_total": np.linalg.norm(disp, axis=1),
-            "displacement_normal": res.normal_displacement, "spring_load": res.spring_load})
-        sk = res.skull
-        skull_out = polydata_from_arrays(res.skull_post, triangles=res.skull_triangles_post,
-                                         point_data={"segment": seg.astype(np.uint8),
-                                                     "surgical_segment":
-                                                         sk.vertex_segment.astype(np.int32),
-                                                     "displacement":
-                                                         res.skull_post - res.skull_pre})
-        info = {"plan": res.realised.plan.name, "landmarks": res.landmarks,
-                "ratios": res.ratios, "warnings": res.warnings, "segments": sk.names}
-        for out in (face_out, skull_out):
-            set_field_json(out, "surgery", info)
-        for port, data in ((0, face_out), (1, skull_out)):
-            vtkPolyData.GetData(out_info, port).ShallowCopy(data)
+        _set_outputs(out_info, res, uv, face.triangles, seg)
+
+
+def _set_outputs(out_info: Any, res: Any, uv: np.ndarray, triangles: np.ndarray,
+                 seg: np.ndarray) -> None:
+    """Port 0 the post-operative face, port 1 the skull (module docstring for the arrays)."""
+    from vtkmodules.vtkCommonDataModel import vtkPolyData
+
+    from ..io import polydata_from_arrays, set_field_json
+
+    disp = res.displacement
+    face_out = polydata_from_arrays(res.face_post, triangles=triangles, point_data={
+        "u": uv[:, 0].copy(), "v": uv[:, 1].copy(), "displacement": disp,
+        "displacement_total": np.linalg.norm(disp, axis=1),
+        "displacement_normal": res.normal_displacement, "spring_load": res.spring_load})
+    sk = res.skull
+    skull_out = polydata_from_arrays(res.skull_post, triangles=res.skull_triangles_post,
+                                     point_data={"segment": seg.astype(np.uint8),
+                                                 "surgical_segment":
+                                                     sk.vertex_segment.astype(np.int32),
+                                                 "displacement":
+                                                     res.skull_post - res.skull_pre})
+    info = {"plan": res.realised.plan.name, "landmarks": res.landmarks,
+            "ratios": res.ratios, "warnings": res.warnings, "segments": sk.names}
+    for out in (face_out, skull_out):
+        set_field_json(out, "surgery", info)
+    for port, data in ((0, face_out), (1, skull_out)):
+        vtkPolyData.GetData(out_info, port).ShallowCopy(data)
+
+
+class ModelSurgerySource(FaceFEMAlgorithm):
+    """A surgery plan applied to a model folder, as a VTK source (no inputs).
+
+    Reads the folder as ``facefem surgery`` does (:func:`pipeline.surgery.load_model`:
+    face, skull, springs, the condylar axis from the plan, ``condylar_axis.json``,
+    ``truth.json`` or the skull, and the muscles) and runs
+    :func:`pipeline.surgery.simulate_surgery`; nothing is written. Outputs and
+    arrays are those of :class:`SurgerySimulator`. Properties: ``ModelFolder``,
+    ``PlanFile`` (a TOML/JSON path or a preset name), ``UseBoundary``.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(nInputPorts=0, nOutputPorts=2, outputType="vtkPolyData")
+        self._model: str | None = None
+        self._plan_file = "mandibular_advancement_5mm"
+        self._use_boundary = True
+        self.result = None  # the SurgeryResult of the last update
+
+    def SetModelFolder(self, path: str | None) -> None:  # noqa: N802 - VTK API
+        self._set("_model", str(path) if path else None)
+
+    def GetModelFolder(self) -> str | None:  # noqa: N802
+        return self._model
+
+    def SetPlanFile(self, path: str) -> None:  # noqa: N802
+        self._set("_plan_file", str(path))
+
+    def GetPlanFile(self) -> str:  # noqa: N802
+        return self._plan_file
+
+    def SetUseBoundary(self, flag: bool) -> None:  # noqa: N802
+        self._set("_use_boundary", bool(flag))
+
+    def request_data(self, request: Any, in_info: Any, out_info: Any) -> None:
+        from ..errors import InputError
+        from ..surgery import load_model, load_plan, simulate_surgery
+
+        if not self._model:
+            raise InputError("ModelSurgerySource: no model folder set")
+        plan = load_plan(self._plan_file)
+        model = load_model(self._model, plan=plan)
+        sk = model["skull"]
+        # the same call as run_surgery, without writing the output files
+        res = simulate_surgery(model["face"], sk["points"], sk["triangles"], sk["segment"],
+                               model["tissue"], plan, condylar_axis=model["condylar_axis"],
+                               muscles=model["muscles"], use_boundary=self._use_boundary)
+        res.warnings[:0] = model["warnings"]
+        self.result = res
+        _set_outputs(out_info, res, model["face"].uv, model["face"].triangles, sk["segment"])
