@@ -49,6 +49,21 @@ def test_point_to_surface_distance_agrees_with_vtk(phantom_scan):
     np.testing.assert_allclose(ours, vtk_d, atol=1e-6)
 
 
+def test_point_to_surface_distance_finds_a_large_triangle_far_from_its_centroid():
+    # one big triangle in z = 0 and a cluster of 30 small ones at z = 4 above the query:
+    # the nearest centroids are all small triangles', the nearest surface is the big one
+    big = np.array([[-100.0, -100.0, 0.0], [200.0, -100.0, 0.0], [-100.0, 200.0, 0.0]])
+    rng = np.random.default_rng(2)
+    small = (rng.uniform(-3.0, 3.0, (30, 1, 3)) * [1, 1, 0] + [30.0, 30.0, 4.0]
+             + np.array([[0, 0, 0], [0.5, 0, 0], [0, 0.5, 0]]))
+    small[0] = [[29.0, 29.0, 4.0], [31.0, 29.0, 4.0], [29.0, 31.0, 4.0]]  # over the queries
+    pts = np.concatenate([big, small.reshape(-1, 3)])
+    tris = np.arange(len(pts)).reshape(-1, 3)
+    q = np.array([[30.0, 30.0, 1.0], [30.0, 30.0, 3.5]])
+    d = point_to_surface_distance(q, pts, tris, k=4)
+    np.testing.assert_allclose(d, [1.0, 0.5], atol=1e-12)
+
+
 def test_rasterize_covers_a_lattice_square_exactly():
     # two triangles of a 4 x 3 cell: every lattice point once, the diagonal twice
     tj = np.array([[0, 4, 4], [0, 4, 0]])
