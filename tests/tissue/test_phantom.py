@@ -123,7 +123,13 @@ def test_the_stiffness_map_is_smooth_where_the_tissue_is(tmp_path_factory):
     # 50 % at the 90th percentile
     assert np.median(jump) < np.log(1.15)
     assert np.percentile(jump, 90) < np.log(1.5)
-    # and the map follows the anatomy: correlated with the analytic layer stiffness
+    # and the map follows the anatomy: correlated with the analytic layer stiffness, where
+    # that column model (skin, fat, muscle down to the bone) holds: not on the open lids,
+    # whose springs run past the palpebral opening into the eye ball (5x softer there)
+    from sample_volumes import _sdf
+
     kt = _truth_stiffness_per_area(ph, m, face)
-    r = np.corrcoef(np.log(ka[tissue_ok]), np.log(kt[tissue_ok]))[0, 1]
+    columns = tissue_ok & (np.asarray(ph.model.eyes_d(_sdf.PointEvaluator(face.points))) > 8.0)
+    assert columns.sum() > 0.9 * tissue_ok.sum()
+    r = np.corrcoef(np.log(ka[columns]), np.log(kt[columns]))[0, 1]
     assert r > 0.5
