@@ -24,11 +24,11 @@ from one mouth corner (cheilion) through the stomion to the other:
    (springs, muscle forces) never confuses the two lips. The corners stay
    single vertices: the slit ends there.
 
-The result is a valid planar (u, v) triangulation with an inner boundary
-along the slit: its edges are free (natural boundary conditions), as the
-lips' margins are. Point data ``lip_margin`` marks the cut: 1 on the upper
-lip's margin, 2 on the lower lip's, 0 elsewhere; field data ``mouth``
-records the cut.
+The result is a planar (u, v) triangulation (checked by the caller,
+:func:`reduce_face`) with an inner boundary along the slit: its edges are
+free (natural boundary conditions), as the lips' margins are. Point data
+``lip_margin`` marks the cut: 1 on the upper lip's margin, 2 on the lower
+lip's, 0 elsewhere; field data ``mouth`` records the cut.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from ._face import FaceGrid
-from ._mesh import SurfaceMesh, check_uv_triangulation
+from ._mesh import SurfaceMesh
 
 __all__ = ["split_mouth", "lip_line"]
 
@@ -233,7 +233,5 @@ def split_mouth(
         "length_mm": length_3d, "gap_uv_mm": float(gap_mm),
         "lip_line_uv": np.stack([lu, lv], axis=1).round(3).tolist(),
     }
-    out = SurfaceMesh(pts, new_tris, pdata, fdata)
-    out.field_data["uv_quality"] = check_uv_triangulation(out)
-    return out
+    return SurfaceMesh(pts, new_tris, pdata, fdata)
 

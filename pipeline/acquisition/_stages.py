@@ -373,7 +373,6 @@ def reduce_face(
         red = regular_reduction(scan.grid, full, target_vertices)
     else:
         raise InputError(f"method must be 'adaptive' or 'regular'; got {method!r}")
-    q = check_uv_triangulation(red)
     if "landmarks" in full.field_data:
         lm = {}
         for k, d in full.field_data["landmarks"].items():
@@ -386,7 +385,6 @@ def reduce_face(
         red.point_data["landmark_id"] = ids
     if mouth:
         red = split_mouth(red, scan.grid, warn=warn)
-        if "mouth" in red.field_data:
-            q = check_uv_triangulation(red)
+    q = check_uv_triangulation(red)  # the reduction and the lip split
     red.field_data["uv_quality"] = q
     return red, q

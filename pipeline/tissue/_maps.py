@@ -303,6 +303,20 @@ def _pixel_uv(canvas: UVCanvas) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
+def _barycentric(p: np.ndarray, pa: np.ndarray, pb: np.ndarray, pc: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Barycentric coordinates (K, 3) of 2-D points in triangles, pairwise, and whether
+    each point is inside (up to 1e-9)."""
+    e1, e2 = pb - pa, pc - pa
+    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
+    d = p - pa
+    l1 = (d[:, 0] * (pc[:, 1] - pa[:, 1]) - (pc[:, 0] - pa[:, 0]) * d[:, 1]) / det
+    l2 = ((pb[:, 0] - pa[:, 0]) * d[:, 1] - d[:, 0] * (pb[:, 1] - pa[:, 1])) / det
+    l0 = 1 - l1 - l2
+    inside = (l0 >= -1e-9) & (l1 >= -1e-9) & (l2 >= -1e-9)
+    return np.stack([l0, l1, l2], 1), inside
+
+
 def locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Triangle containing each pixel centre and its barycentric coordinates.
@@ -343,15 +357,8 @@ def locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
     k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
     pix = ((r0[cand].astype(np.int64) + k // nc[cand]) * w
            + c0[cand].astype(np.int64) + k % nc[cand])
-    pa, pb, pc = a[cand], b[cand], c[cand]
-    e1, e2 = pb - pa, pc - pa
-    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
-    d = q[pix] - pa
-    l1 = (d[:, 0] * (pc[:, 1] - pa[:, 1]) - (pc[:, 0] - pa[:, 0]) * d[:, 1]) / det
-    l2 = ((pb[:, 0] - pa[:, 0]) * d[:, 1] - d[:, 0] * (pb[:, 1] - pa[:, 1])) / det
-    l0 = 1 - l1 - l2
-    inside = (l0 >= -1e-9) & (l1 >= -1e-9) & (l2 >= -1e-9)
-    pix, cand, lam = pix[inside], cand[inside], np.stack([l0, l1, l2], 1)[inside]
+    lam, inside = _barycentric(q[pix], a[cand], b[cand], c[cand])
+    pix, cand, lam = pix[inside], cand[inside], lam[inside]
     order = np.lexsort((cand, pix))
     pix, cand, lam = pix[order], cand[order], lam[order]
     last = np.r_[pix[1:] != pix[:-1], True]
@@ -375,16 +382,9 @@ def _reference_locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
         return tri_of, bary
     cand = np.concatenate([np.asarray(x, np.int64) for x in lists])
     pix = np.repeat(np.arange(len(q)), lens)
-    pa, pb, pc = a[cand], b[cand], c[cand]
-    e1, e2 = pb - pa, pc - pa
-    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
-    d = q[pix] - pa
-    l1 = (d[:, 0] * (pc[:, 1] - pa[:, 1]) - (pc[:, 0] - pa[:, 0]) * d[:, 1]) / det
-    l2 = ((pb[:, 0] - pa[:, 0]) * d[:, 1] - d[:, 0] * (pb[:, 1] - pa[:, 1])) / det
-    l0 = 1 - l1 - l2
-    inside = (l0 >= -1e-9) & (l1 >= -1e-9) & (l2 >= -1e-9)
+    lam, inside = _barycentric(q[pix], a[cand], b[cand], c[cand])
     tri_of[pix[inside]] = cand[inside]
-    bary[pix[inside]] = np.stack([l0, l1, l2], 1)[inside]
+    bary[pix[inside]] = lam[inside]
     return tri_of, bary
 
 

@@ -500,7 +500,7 @@ def _reference_intersect(loc: TriangleLocator, origins: np.ndarray, directions: 
                 continue
             ray = ray_of[pairs["i"].astype(np.int64)]
             cand = idx[pairs["j"].astype(np.int64)]
-            t, hit = _reference_moller_trumbore(loc, oc[ray], dc[ray], cand)
+            t, hit = loc._moller_trumbore(oc[ray], dc[ray], cand)
             hit &= (t >= -1e-9) & (t <= mc[ray])
             if not hit.any():
                 continue
@@ -513,23 +513,6 @@ def _reference_intersect(loc: TriangleLocator, origins: np.ndarray, directions: 
             t_out[r[better]] = tt[better]
             tri_out[r[better]] = c[better]
     return t_out, tri_out
-
-
-def _reference_moller_trumbore(loc: TriangleLocator, o, d, tri):
-    e1, e2, v0 = loc.e1[tri], loc.e2[tri], loc.v0[tri]
-    p = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, p)
-    scale = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1)
-    ok = np.abs(det) > 1e-12 * np.maximum(scale, 1e-300)
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    tv = o - v0
-    u = np.einsum("ij,ij->i", tv, p) * inv
-    q = np.cross(tv, e1)
-    v = np.einsum("ij,ij->i", d, q) * inv
-    t = np.einsum("ij,ij->i", e2, q) * inv
-    eps = 1e-9
-    hit = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps)
-    return t, hit
 
 
 def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
