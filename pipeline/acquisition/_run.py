@@ -308,13 +308,14 @@ def run_acquisition(
         ref = np.asarray(to_lps_grid(labels).array)
         lab[(lab == 4) & (ref == 5)] = 5
     elif skull.field_data.get("skull", {}).get("mandible_from") == "cut":
-        # the bone voxels inside the cut region, as the skull's vertices
+        # the bone voxels inside the cut region, by the rule of the skull's vertices
+        from ..surgery import Cut, HalfSpace
+
         mc = skull.field_data["skull"]["mandible_cut"]
+        cut = Cut(mc["name"], mc["segment"], HalfSpace(**mc["plane"]), mc["positive"],
+                  bounds=tuple(HalfSpace(**b) for b in mc["bounds"]))
         zyx = np.argwhere(lab == 4)
-        w = seg.labels.index_to_world(zyx[:, ::-1].astype(float))
-        inside = np.ones(len(zyx), bool)
-        for h in (mc["plane"], *mc["bounds"]):
-            inside &= (w - np.asarray(h["point"])) @ np.asarray(h["normal"]) > 0
+        inside = cut.inside(seg.labels.index_to_world(zyx[:, ::-1].astype(float)))
         lab[tuple(zyx[inside].T)] = 5
     seg.labels = seg.labels.with_array(lab)
 
@@ -428,11 +429,13 @@ def register_command(
     cryo_on_ct.vti."""
     from ..io import write_volume
 
-    out = _check_out_dir(out_dir, [ct_path, cryo_path, fiducials_path])
+    ins = [ct_path, cryo_path, fiducials_path]
+    out = _check_out_dir(out_dir, ins)
+    for name in ("registration.json", "cryo_on_ct.vti"):  # before the work, not after it
+        _guard_inputs(out / name, ins)
     ct, cryo = to_lps_grid(_read(ct_path)), _read(cryo_path)
     (f, m), names = _fiducials(fiducials_path)
     reg, res, _ = register_cryo(ct, cryo, f, m, kind=kind, names=names, refine=refine)
-    _guard_inputs(out / "cryo_on_ct.vti", [ct_path, cryo_path])
     _json_dump(reg.to_json(), out / "registration.json")
     write_volume(res, out / "cryo_on_ct.vti")
     return reg
