@@ -133,6 +133,7 @@ def run_pipeline(
     target_vertices: int = 20000,
     facs_files: Sequence[str | os.PathLike] = (),
     pictures: bool = True,
+    regularize_slices: bool = False,
     progress: Progress | None = None,
 ) -> dict[str, Any]:
     """Acquisition, tissue, muscles, AU library and the six emotions of one head.
@@ -180,7 +181,7 @@ def run_pipeline(
                   landmarks_path=landmarks_path, labels_path=labels_path,
                   mandible_cut_path=mandible_cut_path, refine=refine,
                   target_vertices=target_vertices,
-                  picture=pictures,
+                  picture=pictures, regularize_slices=regularize_slices,
                   progress=scaled(progress, 0.0, 0.4))
     warnings += [f"acquisition: {w}" for w in getattr(acq, "warnings", [])]
     timing["acquisition"] = time.perf_counter() - t0

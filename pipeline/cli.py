@@ -28,7 +28,8 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_info(args: argparse.Namespace) -> int:
     from .io import describe_volume, read_volume
 
-    volume = read_volume(args.volume, orientation=args.orientation)
+    volume = read_volume(args.volume, orientation=args.orientation,
+                         regularize=args.regularize_slices)
     info = describe_volume(volume)
     if args.json:
         print(json.dumps(info, indent=2))
@@ -52,8 +53,19 @@ def _cmd_info(args: argparse.Namespace) -> int:
     ]
     if "orientation_assumed" in info["metadata"]:
         lines.append(f"note          {info['metadata']['orientation_assumed']}")
+    if "regularized" in info["metadata"]:
+        lines.append(f"regularised   {_describe_regularized(info['metadata']['regularized'])}")
     print("\n".join(lines))
     return 0
+
+
+def _describe_regularized(record: dict) -> str:
+    gaps = [g for g in record["gaps"] if g["missing_slices"]]
+    n = sum(g["missing_slices"] for g in gaps)
+    where = ", ".join(f"{g['after_position_mm']:g}-{g['after_position_mm'] + g['gap_mm']:g}"
+                      for g in gaps)
+    return (f"{n} slice(s) interpolated ({record['method']}) onto a {record['step_mm']:g} mm "
+            f"grid" + (f"; gaps at {where} mm along the slice normal" if where else ""))
 
 
 def _cmd_phantom(args: argparse.Namespace) -> int:
@@ -94,7 +106,7 @@ def _cmd_acquire(args: argparse.Namespace) -> int:
                       fiducials_path=args.fiducials, landmarks_path=args.landmarks,
                       labels_path=args.labels, mandible_cut_path=args.mandible_cut,
                       refine=args.refine, target_vertices=args.vertices,
-                      picture=not args.no_picture,
+                      picture=not args.no_picture, regularize_slices=args.regularize_slices,
                       progress=progress)
     _print_warnings(res.warnings)
     if not args.quiet:
@@ -107,7 +119,8 @@ def _cmd_register(args: argparse.Namespace) -> int:
     from .acquisition import register_command
 
     _print_result(register_command(args.ct, args.cryo, args.fiducials, args.output,
-                                   kind=args.kind, refine=args.refine), args.quiet)
+                                   kind=args.kind, refine=args.refine,
+                                   regularize_slices=args.regularize_slices), args.quiet)
     return 0
 
 
@@ -115,7 +128,8 @@ def _cmd_edges(args: argparse.Namespace) -> int:
     from .acquisition import edges_command
 
     _print_result(edges_command(args.volume, args.output, sigma=args.sigma, low=args.low,
-                                high=args.high, channel=args.channel), args.quiet)
+                                high=args.high, channel=args.channel,
+                                regularize_slices=args.regularize_slices), args.quiet)
     return 0
 
 
@@ -124,7 +138,8 @@ def _cmd_rangescan(args: argparse.Namespace) -> int:
 
     _print_result(rangescan_command(args.volume, args.output, n_theta=args.rays,
                                     landmarks_path=args.landmarks,
-                                    target_vertices=args.vertices), args.quiet)
+                                    target_vertices=args.vertices,
+                                    regularize_slices=args.regularize_slices), args.quiet)
     return 0
 
 
@@ -134,7 +149,8 @@ def _cmd_skull(args: argparse.Namespace) -> int:
     _print_result(skull_command(args.volume, args.output, threshold=args.threshold,
                                 labels_path=args.labels, face_path=args.face,
                                 triangles=args.triangles,
-                                mandible_cut_path=args.mandible_cut), args.quiet)
+                                mandible_cut_path=args.mandible_cut,
+                                regularize_slices=args.regularize_slices), args.quiet)
     return 0
 
 
@@ -142,7 +158,8 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from .acquisition import segment_command
 
     _print_result(segment_command(args.volume, args.output, air_max=args.air, fat_max=args.fat,
-                                  soft_max=args.soft, method=args.method), args.quiet)
+                                  soft_max=args.soft, method=args.method,
+                                  regularize_slices=args.regularize_slices), args.quiet)
     return 0
 
 
@@ -215,7 +232,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                labels_path=args.labels, mandible_cut_path=args.mandible_cut,
                                refine=args.refine, condylar_axis_path=args.condylar_axis,
                                target_vertices=args.vertices, facs_files=tuple(args.facs),
-                               pictures=not args.no_pictures, progress=progress)
+                               pictures=not args.no_pictures,
+                               regularize_slices=args.regularize_slices, progress=progress)
     _print_warnings(summary["warnings"])
     if not args.quiet:
         secs = ", ".join(f"{k} {v:.1f} s" for k, v in summary["seconds"].items())
@@ -252,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("volume", help="DICOM folder or .nrrd/.nhdr/.nii(.gz)/.mha/.mhd/.vti file")
     p.add_argument("--orientation", help="override the index-axis orientation, e.g. LPI")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    _regularize_flag(p)
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("phantom", help="write the synthetic head phantom (CT, labels, cryo, truth)")
@@ -295,6 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kind", choices=("similarity", "affine"), default="similarity")
     p.add_argument("--refine", choices=("mi",), help="refine the fiducial fit by mutual "
                                                      "information (ITK)")
+    _regularize_flag(p, "the CT")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_register)
@@ -305,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--low", type=float, default=0.3, help="low hysteresis threshold (0-1)")
     p.add_argument("--high", type=float, default=0.6, help="high hysteresis threshold (0-1)")
     p.add_argument("--channel", help="colour channel (default blue for RGB)")
+    _regularize_flag(p)
     p.add_argument("-o", "--output", required=True)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_edges)
@@ -314,6 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rays", type=int, default=720, help="rays per slice")
     p.add_argument("--landmarks")
     p.add_argument("--vertices", type=int, default=20000)
+    _regularize_flag(p)
     p.add_argument("-o", "--output", required=True)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_rangescan)
@@ -327,6 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--face", help="face.vtp: landmarks for the cut, or to fit the template "
                                   "skull to (without a CT)")
     p.add_argument("--triangles", type=int, default=60000)
+    _regularize_flag(p, "the CT")
     p.add_argument("-o", "--output", required=True)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_skull)
@@ -337,6 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fat", type=float, default=-30.0, help="fat/soft boundary, HU")
     p.add_argument("--soft", type=float, default=200.0, help="soft/bone boundary, HU")
     p.add_argument("--method", choices=("auto", "hu", "otsu"), default="auto")
+    _regularize_flag(p)
     p.add_argument("-o", "--output", required=True)
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_segment)
@@ -396,6 +420,15 @@ def _acquisition_inputs(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mandible-cut", help="JSON/TOML region of the mandible (a surgery plan "
                                           "[[cut]] table) for a jaw that touches the skull")
     p.add_argument("--vertices", type=int, default=20000, help="face mesh vertex count")
+    _regularize_flag(p, "the CT")
+
+
+def _regularize_flag(p: argparse.ArgumentParser, which: str = "VOLUME") -> None:
+    p.add_argument("--regularize-slices", action="store_true",
+                   help=f"when {which} is a DICOM series with a missing or unevenly spaced "
+                        "slice, resample it onto a regular grid by linear interpolation along "
+                        "the slice normal (recorded in the volume's metadata) instead of "
+                        "refusing it; a gap over max(5 mm, 3 slice steps) is still refused")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

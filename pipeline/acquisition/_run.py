@@ -372,10 +372,10 @@ def run_acquisition(
 
 
 # -- command-line entry points ---------------------------------------------------------------
-def _read(path: str | os.PathLike) -> Volume:
+def _read(path: str | os.PathLike, *, regularize: bool = False) -> Volume:
     from ..io import read_volume
 
-    return read_volume(path)
+    return read_volume(path, regularize=regularize)
 
 
 def _fiducials(path: str | os.PathLike | None) -> tuple[tuple[np.ndarray, np.ndarray], list[str]]:
@@ -398,10 +398,11 @@ def acquire(
     target_vertices: int = 20000,
     picture: bool = True,
     progress: Progress = None,
+    regularize_slices: bool = False,
 ) -> AcquisitionResult:
     """``facefem acquire VOLUME [--cryo VOL --fiducials F] [--landmarks L]
     [--labels L | --mandible-cut CUT] -o MODEL``."""
-    vol = _read(volume_path)
+    vol = _read(volume_path, regularize=regularize_slices)
     cryo = _read(cryo_path) if cryo_path is not None else None
     fid, names = _fiducials(fiducials_path) if cryo is not None else (None, None)
     lms = read_points(landmarks_path) if landmarks_path is not None else None
@@ -424,6 +425,7 @@ def register_command(
     *,
     kind: str = "similarity",
     refine: str | None = None,
+    regularize_slices: bool = False,
 ) -> RegistrationResult:
     """``facefem register CT CRYO --fiducials F [--refine mi] -o DIR``: registration.json +
     cryo_on_ct.vti."""
@@ -433,7 +435,7 @@ def register_command(
     out = _check_out_dir(out_dir, ins)
     for name in ("registration.json", "cryo_on_ct.vti"):  # before the work, not after it
         _guard_inputs(out / name, ins)
-    ct, cryo = to_lps_grid(_read(ct_path)), _read(cryo_path)
+    ct, cryo = to_lps_grid(_read(ct_path, regularize=regularize_slices)), _read(cryo_path)
     (f, m), names = _fiducials(fiducials_path)
     reg, res, _ = register_cryo(ct, cryo, f, m, kind=kind, names=names, refine=refine)
     _json_dump(reg.to_json(), out / "registration.json")
@@ -449,6 +451,7 @@ def edges_command(
     low: float = 0.3,
     high: float = 0.6,
     channel: int | str | None = None,
+    regularize_slices: bool = False,
 ) -> Volume:
     """``facefem edges VOLUME [--sigma S --low L --high H] -o DIR``: edges.vti (uint8 0/1)."""
     from ..io import write_volume
@@ -456,8 +459,8 @@ def edges_command(
 
     out = _check_out_dir(out_dir, [volume_path])
     _guard_inputs(out / "edges.vti", [volume_path])
-    e = detect_edges(_read(volume_path), EdgeParameters(sigma=sigma, low=low, high=high),
-                     channel=channel)
+    e = detect_edges(_read(volume_path, regularize=regularize_slices),
+                     EdgeParameters(sigma=sigma, low=low, high=high), channel=channel)
     write_volume(e, out / "edges.vti")
     return e
 
@@ -469,11 +472,13 @@ def rangescan_command(
     n_theta: int = 720,
     landmarks_path: str | os.PathLike | None = None,
     target_vertices: int | None = 20000,
+    regularize_slices: bool = False,
 ) -> tuple[RangeScanResult, SurfaceMesh]:
     """``facefem rangescan VOLUME [--rays N --landmarks L --vertices N] -o DIR``:
     range.vti, range.png, face_full.vtp and (unless vertices is None) face.vtp."""
     out = _check_out_dir(out_dir, [volume_path, landmarks_path])
-    scan = range_scan(_read(volume_path), params=RangeScanParameters(n_theta=int(n_theta)))
+    scan = range_scan(_read(volume_path, regularize=regularize_slices),
+                      params=RangeScanParameters(n_theta=int(n_theta)))
     lms = read_points(landmarks_path) if landmarks_path is not None else None
     full = face_surface(scan, landmarks=lms, warn=scan.warnings)
     write_range_image(scan, out)
@@ -494,6 +499,7 @@ def skull_command(
     face_path: str | os.PathLike | None = None,
     triangles: int | None = 60000,
     mandible_cut_path: str | os.PathLike | None = None,
+    regularize_slices: bool = False,
 ) -> SurfaceMesh:
     """``facefem skull [CT] [--threshold T --labels L | --mandible-cut CUT] [--face face.vtp]
     -o DIR``: skull.vtp.
@@ -509,7 +515,7 @@ def skull_command(
     _guard_inputs(out / "skull.vtp", ins)
     warn: list[str] = []
     if volume_path is not None:
-        ct = _read(volume_path)
+        ct = _read(volume_path, regularize=regularize_slices)
         if threshold is None:
             threshold = segment_tissues(ct, SegmentationParameters(majority_size=1)).thresholds[2]
         labels = _read(labels_path) if labels_path is not None else None
@@ -547,6 +553,7 @@ def segment_command(
     fat_max: float = -30.0,
     soft_max: float = 200.0,
     method: str = "auto",
+    regularize_slices: bool = False,
 ) -> SegmentationResult:
     """``facefem segment VOLUME [--air A --fat F --soft S --method auto|hu|otsu] -o DIR``:
     labels.vti and segmentation.json."""
@@ -554,7 +561,7 @@ def segment_command(
 
     out = _check_out_dir(out_dir, [volume_path])
     _guard_inputs(out / "labels.vti", [volume_path])
-    seg = segment_tissues(_read(volume_path), SegmentationParameters(
+    seg = segment_tissues(_read(volume_path, regularize=regularize_slices), SegmentationParameters(
         air_max=air_max, fat_max=fat_max, soft_max=soft_max, method=method))
     write_volume(seg.labels, out / "labels.vti")
     _json_dump(seg.to_json(), out / "segmentation.json")

@@ -2,7 +2,8 @@
 
 Volumes: :class:`Volume` (array + LPS geometry), :func:`read_volume` (DICOM
 folder, NRRD incl. detached multi-file headers, NIfTI, MetaImage, VTI) and
-:func:`write_volume` (NRRD, MetaImage, VTI, NIfTI). Meshes:
+:func:`write_volume` (NRRD, MetaImage, VTI, NIfTI); :func:`regularized_gaps`
+(the slabs a DICOM series read with ``regularize=True`` got by interpolation). Meshes:
 :func:`write_vtp`, :func:`read_vtp`, :func:`write_pvd` and the numpy/VTK
 conversions :func:`polydata_from_arrays`, :func:`polydata_to_arrays`.
 All writers are atomic (temporary file, then rename).
@@ -12,6 +13,7 @@ from ._atomic import atomic_path, write_bytes_atomic, write_text_atomic
 from ._dicom import read_dicom_series, write_dicom_series
 from ._mesh import read_vtp, write_pvd, write_vtp, write_vtu
 from ._read import READ_SUFFIXES, WRITE_SUFFIXES, orientation_matrix, read_volume, write_volume
+from ._regularize import regularized_gaps
 from ._summary import describe_volume, guess_modality, orientation_code
 from ._volume import IDENTIFYING_KEYS, MODALITIES, Volume
 from ._vtkarrays import (
@@ -27,7 +29,7 @@ __all__ = [
     "IDENTIFYING_KEYS", "MODALITIES", "READ_SUFFIXES", "WRITE_SUFFIXES", "Volume",
     "atomic_path", "describe_volume", "field_json", "guess_modality", "image_from_volume",
     "orientation_code", "orientation_matrix", "polydata_from_arrays", "polydata_to_arrays",
-    "read_dicom_series", "read_volume", "read_vtp", "set_field_json", "volume_arrays",
-    "write_bytes_atomic", "write_dicom_series", "write_pvd", "write_text_atomic",
-    "write_volume", "write_vtp", "write_vtu",
+    "read_dicom_series", "read_volume", "read_vtp", "regularized_gaps", "set_field_json",
+    "volume_arrays", "write_bytes_atomic", "write_dicom_series", "write_pvd",
+    "write_text_atomic", "write_volume", "write_vtp", "write_vtu",
 ]

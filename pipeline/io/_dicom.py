@@ -2,20 +2,25 @@
 
 Reading orders the slices by their position along the slice normal
 (ImageOrientationPatient x-row cross column), checks that they form one
-evenly spaced series, and applies RescaleSlope/RescaleIntercept, so CT
-comes out in Hounsfield units. Only the non-identifying tags in
-:data:`KEPT_TAGS` are carried into :attr:`Volume.metadata`: no patient
-name, ID, birth date, institution or UID ever leaves this module.
+evenly spaced series (or, when asked, resamples a series with missing or
+uneven slices onto a regular grid, :mod:`._regularize`), and applies
+RescaleSlope/RescaleIntercept, so CT comes out in Hounsfield units. Only
+the non-identifying tags in :data:`KEPT_TAGS` are carried into
+:attr:`Volume.metadata`: no patient name, ID, birth date, institution or
+UID ever leaves this module.
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 import os
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import DicomSeriesError, FormatError, VolumeReadError
+from ..errors import DicomSeriesError, FormatError, InputError, VolumeReadError
+from ._regularize import default_max_gap, regular_grid, regularization_record, resample_slices
 from ._volume import Volume
 
 #: The only DICOM attributes copied into metadata (none identifies a patient).
@@ -25,19 +30,64 @@ KEPT_TAGS = (
 )
 
 
-def read_dicom_series(folder: str | os.PathLike) -> Volume:
+def read_dicom_series(
+    folder: str | os.PathLike,
+    *,
+    regularize: bool = False,
+    max_gap_mm: float | None = None,
+) -> Volume:
     """Read the one DICOM series stored in ``folder``.
+
+    Parameters
+    ----------
+    folder : path-like
+        A folder holding the single-frame slices of one series (other files,
+        such as a DICOMDIR, are skipped).
+    regularize : bool
+        A missing slice or unevenly spaced slices are an error unless this is
+        True. Then the slices are resampled onto a regular grid of the
+        series' median step (anchored on the measured slices, so that as many
+        as possible are kept as they are) by linear interpolation along the
+        slice normal between the two measured slices around each grid slice.
+        Interpolation runs in float64 and is stored as float32; integer data
+        (HU) are then rounded to the nearest integer (half to even) and kept
+        int16, as an evenly spaced series would be; float data stay float32. What was done goes into
+        ``metadata["regularized"]`` (positions, step, each gap and its
+        interpolated slices; see :func:`pipeline.io.regularized_gaps`). A
+        duplicated slice stays an error.
+    max_gap_mm : float, optional
+        Widest single gap between two measured slices that ``regularize``
+        bridges; wider is refused. Default ``max(5 mm, 3 * step)``: a slab
+        more than 5 mm tall rebuilt by interpolation across the face can
+        lose the nose tip or fuse the lips, while on a coarse series one
+        missing slice already exceeds 5 mm, so two missing slices in a row
+        are always bridged.
+
+    Returns
+    -------
+    Volume
+        (Z, Y, X) array in HU for CT (RescaleSlope/Intercept applied); spacing
+        ``(column, row, slice step)`` mm; origin the first slice's
+        ImagePositionPatient (the first grid slice's when regularised).
 
     Raises
     ------
     DicomSeriesError
         The folder is empty, holds no DICOM files, several series, slices of
-        different size or orientation, a duplicated or missing slice, or
-        unevenly spaced slices.
+        different size or orientation, or a duplicated slice; a missing slice
+        or unevenly spaced slices without ``regularize`` (the message names
+        ``--regularize-slices``); with it, a gap wider than ``max_gap_mm``.
     """
     import pydicom
     from pydicom.errors import InvalidDicomError
 
+    if not isinstance(regularize, bool | np.bool_):
+        raise InputError(f"regularize must be True or False; got {regularize!r}")
+    if max_gap_mm is not None and (not isinstance(max_gap_mm, numbers.Real)
+                                   or isinstance(max_gap_mm, bool)
+                                   or not math.isfinite(max_gap_mm) or max_gap_mm <= 0):
+        raise InputError(f"max_gap_mm must be a positive number of mm or None; got "
+                         f"{max_gap_mm!r}")
     folder = Path(folder)
     if not folder.is_dir():
         raise VolumeReadError(f"{folder} is not a folder")
@@ -98,16 +148,28 @@ def read_dicom_series(folder: str | os.PathLike) -> Volume:
         raise DicomSeriesError(f"{folder}: duplicated slice at position "
                                f"{positions[dup[0]]:.3f} mm ({a} and {b})")
     step = float(np.median(gaps))
-    bad = np.flatnonzero(np.abs(gaps - step) > max(0.01 * step, 1e-3))
-    if bad.size:
-        i = int(bad[0])
-        ratio = gaps[i] / step
-        what = (f"{int(round(ratio)) - 1} missing slice(s)" if abs(ratio - round(ratio)) < 0.05
-                and ratio > 1.5 else "inconsistent slice spacing")
+    tol = max(0.01 * step, 1e-3)
+    bad = np.flatnonzero(np.abs(gaps - step) > tol)
+    grid = None
+    if bad.size and not regularize:
+        more = f"; {bad.size - 1} more irregular gap(s)" if bad.size > 1 else ""
         raise DicomSeriesError(
-            f"{folder}: {what} between positions {positions[i]:.3f} and {positions[i + 1]:.3f} mm "
-            f"(gap {gaps[i]:.3f} mm, series step {step:.3f} mm)"
+            f"{folder}: {_describe_gap(positions, gaps, int(bad[0]), step)}{more}; pass "
+            "--regularize-slices (regularize=True in Python) to resample onto a regular grid "
+            "by interpolation"
         )
+    if bad.size:
+        max_gap = default_max_gap(step) if max_gap_mm is None else float(max_gap_mm)
+        wide = np.flatnonzero(gaps > max_gap + tol)
+        if wide.size:
+            i = int(wide[np.argmax(gaps[wide])])
+            raise DicomSeriesError(
+                f"{folder}: {_describe_gap(positions, gaps, i, step)} is wider than the "
+                f"{max_gap:.3f} mm (max_gap_mm) that slice regularisation bridges (an "
+                "interpolated slab that wide across the face can lose the nose or the lips); "
+                "the series needs its missing slices"
+            )
+        grid = regular_grid(positions, step, tol)
 
     planes = []
     for f, ds in slices:
@@ -119,15 +181,24 @@ def read_dicom_series(folder: str | os.PathLike) -> Volume:
         intercept = float(getattr(ds, "RescaleIntercept", 0) or 0)
         planes.append(px * slope + intercept)
     arr = np.stack(planes)
-    if np.allclose(arr, np.round(arr)) and arr.min() >= -32768 and arr.max() <= 32767:
-        arr = arr.astype(np.int16)
-    else:
-        arr = arr.astype(np.float32)
+    integer = bool(np.allclose(arr, np.round(arr)) and arr.min() >= -32768
+                   and arr.max() <= 32767)
+    origin = np.array(slices[0][1].ImagePositionPatient, float)
+    if grid is not None:
+        arr = resample_slices(arr, grid)
+        if integer:
+            arr = np.rint(arr)
+        origin = origin + (grid.positions[0] - positions[0]) * normal
+    arr = arr.astype(np.int16) if integer else arr.astype(np.float32)
 
     ps = [float(v) for v in first.PixelSpacing]  # (row spacing, column spacing)
     direction = np.stack([row, col, normal], axis=1)
     modality = str(getattr(first, "Modality", "")).upper()
-    meta = {"format": "DICOM", "n_slices": len(slices)}
+    meta = {"format": "DICOM", "n_slices": int(arr.shape[0])}
+    if grid is not None:
+        meta["regularized"] = regularization_record(
+            positions, grid, step, normal, max_gap, tol=tol,
+            rounding="nearest integer" if integer else "none (float32)")
     if skipped:
         meta["skipped_files"] = skipped
     for tag in KEPT_TAGS:
@@ -138,12 +209,21 @@ def read_dicom_series(folder: str | os.PathLike) -> Volume:
     return Volume(
         arr,
         spacing=(ps[1], ps[0], step),
-        origin=tuple(np.array(slices[0][1].ImagePositionPatient, float)),
+        origin=tuple(origin),
         direction=direction,
         modality="CT" if is_ct else ("MR" if modality == "MR" else "unknown"),
         units="HU" if is_ct and "RescaleIntercept" in first else "raw",
         metadata=meta,
     )
+
+
+def _describe_gap(positions: np.ndarray, gaps: np.ndarray, i: int, step: float) -> str:
+    """``"1 missing slice(s) between positions 12.000 and 14.000 mm (gap 2.000 mm, ...)"``."""
+    ratio = gaps[i] / step
+    what = (f"{int(round(ratio)) - 1} missing slice(s)" if abs(ratio - round(ratio)) < 0.05
+            and ratio > 1.5 else "inconsistent slice spacing")
+    return (f"{what} between positions {positions[i]:.3f} and {positions[i + 1]:.3f} mm "
+            f"(gap {gaps[i]:.3f} mm, series step {step:.3f} mm)")
 
 
 def write_dicom_series(

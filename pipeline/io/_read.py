@@ -23,7 +23,12 @@ def _suffix(path: Path) -> str:
     return ".nii.gz" if name.endswith(".nii.gz") else path.suffix.lower()
 
 
-def read_volume(path: str | os.PathLike, *, orientation: str | None = None) -> Volume:
+def read_volume(
+    path: str | os.PathLike,
+    *,
+    orientation: str | None = None,
+    regularize: bool = False,
+) -> Volume:
     """Read a volume from a file or a DICOM folder.
 
     Parameters
@@ -35,6 +40,12 @@ def read_volume(path: str | os.PathLike, *, orientation: str | None = None) -> V
         Three letters from ``LRPAIS`` naming where the index axes i (x), j (y),
         k (z) point in the patient, e.g. ``"LPI"``; overrides the file's
         direction (for files whose header gets it wrong or leaves it out).
+    regularize : bool
+        DICOM folders only (volume files are regular grids by construction
+        and ignore it): resample a series with a missing or unevenly spaced
+        slice onto a regular grid by linear interpolation along the slice
+        normal instead of refusing it; recorded in ``metadata["regularized"]``
+        (see :func:`read_dicom_series` and :func:`regularized_gaps`).
 
     Returns
     -------
@@ -46,7 +57,7 @@ def read_volume(path: str | os.PathLike, *, orientation: str | None = None) -> V
     if path.is_dir():
         from ._dicom import read_dicom_series
 
-        volume = read_dicom_series(path)
+        volume = read_dicom_series(path, regularize=regularize)
     else:
         suffix = _suffix(path)
         if suffix in (".nrrd", ".nhdr"):
@@ -73,9 +84,14 @@ def read_volume(path: str | os.PathLike, *, orientation: str | None = None) -> V
                 f"folder or one of {', '.join(READ_SUFFIXES)}"
             )
     if orientation is not None:
-        volume = dataclasses.replace(volume, direction=orientation_matrix(orientation),
-                                     metadata={**volume.metadata, "orientation_override":
-                                               orientation.upper()})
+        direction = orientation_matrix(orientation)
+        meta = {**volume.metadata, "orientation_override": orientation.upper()}
+        if "regularized" in meta:  # its slab positions follow the new slice normal
+            from ._regularize import reframe_record
+
+            meta["regularized"] = reframe_record(meta["regularized"], np.array(volume.origin),
+                                                 volume.direction[:, 2], direction[:, 2])
+        volume = dataclasses.replace(volume, direction=direction, metadata=meta)
     return volume
 
 
