@@ -49,8 +49,16 @@ signed distances (mm, negative inside) from the same analytic fields, and
 ``Phantom.tissue_at(points)`` the label at any point.
 """
 
-from ._phantom import FIELD_OF_VIEW, OUTPUT_FILES, SIZES, Phantom, make_phantom, write_phantom
+from ._phantom import (
+    FIELD_OF_VIEW,
+    OUTPUT_FILES,
+    SIZES,
+    Phantom,
+    make_phantom,
+    pose_matrix,
+    write_phantom,
+)
 from ._render import HU, LABELS, RGB
 
 __all__ = ["FIELD_OF_VIEW", "HU", "LABELS", "OUTPUT_FILES", "RGB", "SIZES", "Phantom",
-           "make_phantom", "write_phantom"]
+           "make_phantom", "pose_matrix", "write_phantom"]

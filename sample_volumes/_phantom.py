@@ -180,8 +180,66 @@ def _check_args(size, seed, asymmetry, spacing):
             raise InputError(f"spacing must be a voxel size in [0.5, 10] mm; got {spacing!r}")
 
 
+def pose_matrix(rotation_deg, translation_mm) -> np.ndarray:
+    """(4, 4) rigid pose: rotations about world x, then y, then z (degrees, right-handed),
+    about the head's centre (the origin of the phantom's world), then a translation (mm)."""
+    rx, ry, rz = np.radians(np.asarray(rotation_deg, float))
+    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    r = (np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+         @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+         @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]]))
+    m = np.eye(4)
+    m[:3, :3] = r
+    m[:3, 3] = np.asarray(translation_mm, float)
+    return m
+
+
+def _posed_truth(truth: dict, pose: np.ndarray) -> dict:
+    """The ground truth of a posed phantom: every CT-world point and direction moved."""
+    r, t = pose[:3, :3], pose[:3, 3]
+
+    def pt(p):
+        return (r @ np.asarray(p, float) + t).tolist()
+
+    def dr(d):
+        return (r @ np.asarray(d, float)).tolist()
+
+    out = dict(truth)
+    out["landmarks"] = {k: pt(v) for k, v in truth["landmarks"].items()}
+    mus = {}
+    for name, m in truth["muscles"].items():
+        m2 = dict(m)
+        for key in ("origin", "insertion", "centre"):
+            if key in m2:
+                m2[key] = pt(m2[key])
+        if "ring" in m2:
+            m2["ring"] = [pt(q) for q in m2["ring"]]
+        if "axes" in m2:
+            m2["axes"] = [dr(a) for a in m2["axes"]]
+        mus[name] = m2
+    out["muscles"] = mus
+    ax = dict(truth["condylar_axis"])
+    ax["left"], ax["right"] = pt(ax["left"]), pt(ax["right"])
+    ax["direction"] = dr(ax["direction"])
+    out["condylar_axis"] = ax
+    fid = dict(truth["fiducials"])
+    fid["ct"] = [pt(q) for q in fid["ct"]]
+    out["fiducials"] = fid
+    tr = dict(truth["cryo_to_ct"])
+    mat = pose @ np.asarray(tr["matrix"], float)
+    tr["matrix"] = mat.tolist()
+    tr["rotation"] = (r @ np.asarray(tr["rotation"], float)).tolist()
+    tr["translation"] = mat[:3, 3].tolist()
+    out["cryo_to_ct"] = tr
+    out["pose"] = {"matrix": pose.tolist(),
+                   "definition": "p_posed = R @ p_upright + t; every CT-world entry of this "
+                                 "truth is posed"}
+    return out
+
+
 def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
-                 spacing: float | None = None, progress: Progress = None) -> Phantom:
+                 spacing: float | None = None, pose: np.ndarray | None = None,
+                 progress: Progress = None) -> Phantom:
     """Generate the synthetic head phantom.
 
     Parameters
@@ -198,6 +256,12 @@ def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
     spacing : float, optional
         Override of the CT voxel size (mm, 0.5-10); the cryo voxel size
         scales with it.
+    pose : (4, 4) array, optional
+        A rigid pose of the head in the scanner (:func:`pose_matrix`): the CT
+        and labels show the head moved by it, on an axis-aligned grid that
+        holds the moved field of view, and every CT-world point of the truth
+        is moved with it (the cryosection is the same; its transform onto the
+        CT is composed with the pose). For tests of tilted, off-centre heads.
     progress : callable, optional
         ``progress(fraction, message)``.
     overwrite : bool
@@ -223,8 +287,24 @@ def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
 
     # -- CT and labels ------------------------------------------------------
     shape, origin = _grid(h)
+    matrix, offset = np.eye(3) * h, origin
+    if pose is not None:
+        pose = np.asarray(pose, float)
+        if pose.shape != (4, 4) or not np.isfinite(pose).all():
+            raise InputError(f"pose must be a finite (4, 4) matrix; got shape {pose.shape}")
+        r, t = pose[:3, :3], pose[:3, 3]
+        if not np.allclose(r @ r.T, np.eye(3), atol=1e-9) or np.linalg.det(r) <= 0:
+            raise InputError("pose must be a rigid motion (a rotation and a translation)")
+        corners = np.array([[a, b, c] for a in FIELD_OF_VIEW[0] for b in FIELD_OF_VIEW[1]
+                            for c in FIELD_OF_VIEW[2]]) @ r.T + t
+        lo, hi = corners.min(0), corners.max(0)
+        n = np.ceil((hi - lo) / h).astype(int) + 1
+        origin = lo
+        shape = (int(n[2]), int(n[1]), int(n[0]))
+        # the posed grid's voxel (i, j, k) shows the upright model at R^T (x - t)
+        matrix, offset = r.T * h, r.T @ (origin - t)
     report(0.0, "CT")
-    lab, hu, _ = render_grid(model, np.eye(3) * h, origin, shape, h, want_hu=True,
+    lab, hu, _ = render_grid(model, matrix, offset, shape, h, want_hu=True,
                              want_rgb=False,
                              progress=lambda f: report(0.55 * f, "CT"))
     from scipy.ndimage import gaussian_filter
@@ -293,6 +373,8 @@ def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
         "noise_hu_sd": _NOISE_HU,
         "psf_sigma_voxels": _PSF_VOXELS,
     }
+    if pose is not None:
+        truth = _posed_truth(truth, pose)
     report(1.0, "done")
     return Phantom(ct=ct, labels=labels, cryo=cryo, truth=truth, model=model)
 
