@@ -362,6 +362,31 @@ class AULibrary:
                                                     "emotions": dict(emotions or {})}},
                          compressor="lz4")
 
+    def check_emotions_move(self, *, emotions=EMOTIONS, min_mm: float = 0.05) -> dict[str, float]:
+        """The largest displacement (mm) of each emotion at full intensity; an emotion that
+        moves no point of the face by ``min_mm`` is an error, naming it.
+
+        Raises
+        ------
+        GeometryError
+            An emotion composes to (almost) no movement: its muscles were not
+            placed on this face or act on nothing.
+        """
+        from ..errors import GeometryError
+
+        rest = np.asarray(self.compose(), np.float64)
+        out = {}
+        for e in emotions:
+            d = np.asarray(self.compose(emotions={e: 1.0}), np.float64) - rest
+            out[e] = float(np.sqrt((d * d).sum(axis=1)).max()) if d.size else 0.0
+        still = [e for e, m in out.items() if not m >= min_mm]
+        if still:
+            raise GeometryError(
+                "emotion(s) " + ", ".join(f"{e} ({out[e]:.3f} mm)" for e in still)
+                + f" move no point of the face by {min_mm} mm: their muscles act on nothing "
+                "here; check the landmarks and the placed muscles (muscles_preview.vtp)")
+        return out
+
     def write_emotions(self, folder, *, emotions=EMOTIONS, intensity: float = 1.0) -> Path:
         """One ``.vtp`` per emotion and a ``emotions.pvd`` listing them (one step each)."""
         from ..io import write_pvd

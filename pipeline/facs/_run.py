@@ -96,9 +96,10 @@ def run_au_library(model_dir: str | os.PathLike, face, bones, basis, system, sol
     report("placing muscles", 0.0)
     warnings: list[str] = []
     if muscles is None:
-        # muscles outside the scanned face or bone (a scan that ends at the brows) are left
-        # out and named in the library's meta["warnings"]
-        placed = place_muscles(landmarks, face, bones, on_missing="drop", warn=warnings)
+        # muscles outside the scanned face (a scan that ends at the brows) are left out and
+        # named in the library's meta["warnings"]; one the scan covers must be placed
+        placed = place_muscles(landmarks, face, bones, on_missing="outside_scan",
+                               warn=warnings)
     else:
         placed = dict(muscles)
         check_attachments(placed, face, bones)
@@ -116,6 +117,7 @@ def run_au_library(model_dir: str | os.PathLike, face, bones, basis, system, sol
     lib.meta["landmarks"] = {k: [float(v) for v in p]
                              for k, p in check_landmarks(landmarks, ()).items()}
     lib.meta["warnings"] = warnings + list(lib.meta.get("skipped", []))
+    lib.meta["emotion_max_mm"] = lib.check_emotions_move()
     report("writing au_library.fau", 0.85)
     lib.save(model_dir / LIBRARY_FILE, nodal="float32")
     report("writing au_library.vtp", 0.87)

@@ -58,7 +58,8 @@ def vertex_normals(points, triangles) -> np.ndarray:
     Raises
     ------
     GeometryError
-        A vertex belongs to no triangle of non-zero area.
+        A vertex belongs to no triangle of non-zero area, nor do its
+        neighbours within eight rings (whose mean normal it takes otherwise).
     """
     p, t = check_mesh(points, triangles)
     fc = _face_cross(p, t)
@@ -68,8 +69,23 @@ def vertex_normals(points, triangles) -> np.ndarray:
     norm = np.linalg.norm(n, axis=1)
     used = np.zeros(len(p), bool)
     used[t.ravel()] = True
+    # a vertex that only touches zero-area triangles (marching cubes and decimation make
+    # such slivers on real bone and skin) takes the mean normal of its neighbours
+    for _ in range(8):
+        bad = used & (norm == 0)
+        if not bad.any():
+            break
+        unit = np.where(norm[:, None] > 0, n / np.where(norm > 0, norm, 1.0)[:, None], 0.0)
+        acc = np.zeros_like(p)
+        for a in range(3):
+            for b in range(3):
+                if a != b:
+                    np.add.at(acc, t[:, a], unit[t[:, b]])
+        n[bad] = acc[bad]
+        norm = np.linalg.norm(n, axis=1)
     if np.any(used & (norm == 0)):
-        raise GeometryError("vertex_normals: some vertices only touch degenerate triangles")
+        raise GeometryError("vertex_normals: some vertices only touch degenerate triangles, "
+                            "and so do their neighbours")
     norm[norm == 0] = 1.0
     return n / norm[:, None]
 

@@ -168,15 +168,22 @@ def _place_sphincter(m: Muscle, warp, face: SkinSurface | None, max_snap: float)
     return m.with_points(centre=cw, axes=np.stack([u1, u2]), semi_axes=np.array([a2, b2]))
 
 
+#: Origins snap to their bone from up to this many times ``max_snap_mm`` away.
+ORIGIN_SNAP_FACTOR = 1.6
+
+
 def _place_one(name: str, m: Muscle, warp, face, bones, max_snap_mm: float) -> Muscle:
     if m.type == "sphincter":
         return _place_sphincter(m, warp, face, max_snap_mm)
     o, i = warp(np.stack([m.origin, m.insertion]))
     if bones is not None:
         cp, dist, _, _ = bones.get(m.bone, name).closest(o[None])
-        if dist[0] > max_snap_mm:
+        # the bone lies under the skin's soft tissue, up to ~25 mm of it on a swollen or
+        # heavy face, on top of the warp's own error: origins may snap further
+        lim = max_snap_mm * ORIGIN_SNAP_FACTOR
+        if dist[0] > lim:
             raise GeometryError(f"muscle {name}: its warped origin lies {dist[0]:.1f} mm "
-                                f"from the {m.bone} (more than {max_snap_mm} mm)")
+                                f"from the {m.bone} (more than {lim:g} mm)")
         o = cp[0]
     if face is not None:
         cp, dist, _, _ = face.closest(i[None])
@@ -205,10 +212,14 @@ def place_muscles(landmarks, face: SkinSurface | None = None, bones: BoneSurface
     template : Template, optional
         Default :func:`load_template`.
     max_snap_mm : float
-        A warped point further than this from its surface does not fit this
-        face (e.g. a frontalis above a scan that ends at the brows).
-    on_missing : {"error", "drop"}
-        What to do with such a muscle: raise, or leave it out (named in ``warn``).
+        A warped insertion further than this from the skin does not fit this
+        face (e.g. a frontalis above a scan that ends at the brows); origins
+        may lie :data:`ORIGIN_SNAP_FACTOR` times as far from their bone.
+    on_missing : {"error", "drop", "outside_scan"}
+        What to do with such a muscle: raise, or leave it out (named in
+        ``warn``), or leave it out only when its warped attachment lies above
+        or below the scanned face (a scan that ends at the brows has no
+        frontalis) and raise otherwise: a muscle the scan covers must be placed.
     warn : list, optional
         Receives one message per dropped muscle.
 
@@ -217,8 +228,9 @@ def place_muscles(landmarks, face: SkinSurface | None = None, bones: BoneSurface
     dict name -> Muscle
         Placed muscles, same names as the template.
     """
-    if on_missing not in ("error", "drop"):
-        raise InputError(f"on_missing must be 'error' or 'drop', got {on_missing!r}")
+    if on_missing not in ("error", "drop", "outside_scan"):
+        raise InputError(f"on_missing must be 'error', 'drop' or 'outside_scan', got "
+                         f"{on_missing!r}")
     warn = [] if warn is None else warn
     tpl = template if template is not None else load_template()
     lms = check_landmarks(landmarks, PLACEMENT_LANDMARKS)
@@ -229,13 +241,23 @@ def place_muscles(landmarks, face: SkinSurface | None = None, bones: BoneSurface
     warp = tps_warp(np.stack([tpl.landmarks[n] for n in common]),
                     np.stack([lms[n] for n in common]))
     out: dict[str, Muscle] = {}
+    z_lo, z_hi = ((float(face.points[:, 2].min()), float(face.points[:, 2].max()))
+                  if face is not None else (-np.inf, np.inf))
     for name, m in tpl.muscles.items():
         try:
             out[name] = _place_one(name, m, warp, face, bones, max_snap_mm)
         except GeometryError as exc:
             if on_missing == "error":
                 raise
-            warn.append(f"muscle {name} left out: {exc}")
+            pts = (warp(m.centre[None]) if m.type == "sphincter"
+                   else warp(np.stack([m.origin, m.insertion])))
+            outside = bool(np.any((pts[:, 2] > z_hi) | (pts[:, 2] < z_lo)))
+            if on_missing == "outside_scan" and not outside:
+                raise GeometryError(
+                    f"muscle {name} cannot be placed although the scan covers it: {exc}; check "
+                    "the landmarks (a landmark file corrects them) and the face surface") from exc
+            warn.append(f"muscle {name} left out: {exc}"
+                        + (" (it lies outside the scanned face)" if outside else ""))
     return out
 
 

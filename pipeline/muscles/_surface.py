@@ -23,6 +23,7 @@ class SkinSurface:
         Vertex positions, LPS mm.
     triangles : (T, 3) ndarray of int
         Triangles; their winding makes the normals point out of the head.
+        Zero-area ones are dropped (their vertices stay, unused).
     uv : (N, 2) ndarray, optional
         Surface parameters (u, v) of the vertices, mm (the FEM's plane).
     normals : (N, 3) ndarray, optional
@@ -36,6 +37,11 @@ class SkinSurface:
 
     def __post_init__(self) -> None:
         p, t = check_mesh(self.points, self.triangles, name="skin surface")
+        # zero-area triangles (marching cubes collapses pinched voxels to a point) carry no
+        # surface: no closest point or normal may come from them
+        a = np.linalg.norm(np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]), axis=1)
+        if np.any(a == 0) and np.any(a > 0):
+            t = t[a > 0]
         object.__setattr__(self, "points", p)
         object.__setattr__(self, "triangles", t)
         if self.uv is not None:

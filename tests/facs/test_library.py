@@ -155,3 +155,15 @@ def test_emotions_pvd(tmp_path, synthetic):
     assert text.count("<DataSet") == 2 and 'name="happiness"' in text
     pts = polydata_to_arrays(read_vtp(tmp_path / "emo" / "happiness.vtp"))["points"]
     np.testing.assert_allclose(pts, lib.compose(emotions={"happiness": 0.5}), atol=1e-5)
+
+
+def test_an_emotion_that_moves_nothing_is_an_error(synthetic):
+    from pipeline.errors import GeometryError
+
+    lib, units, x0, fields = synthetic
+    moved = lib.check_emotions_move(emotions=("happiness",))
+    want = np.linalg.norm(lib.compose(emotions={"happiness": 1.0}) - lib.compose(), axis=1).max()
+    assert moved["happiness"] == pytest.approx(float(want), rel=1e-6) and want > 0.05
+    still = F.AULibrary(units, x0, np.zeros_like(fields), facs=lib.facs)
+    with pytest.raises(GeometryError, match=r"happiness \(0.000 mm\)"):
+        still.check_emotions_move(emotions=("happiness",))

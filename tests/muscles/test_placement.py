@@ -161,3 +161,32 @@ def test_muscles_beyond_the_scan_error_or_drop(phantom):
     assert dropped <= set(M.load_template().muscles) - set(placed)
     assert all(any(n in w for w in warn) for n in dropped)
     assert "zygomaticus_major_l" in placed
+
+
+def _cut_surface(surf, keep_tri):
+    used = np.unique(surf.triangles[keep_tri])
+    remap = -np.ones(surf.n_points, int)
+    remap[used] = np.arange(len(used))
+    return M.SkinSurface(surf.points[used], remap[surf.triangles[keep_tri]])
+
+
+def test_a_muscle_the_scan_covers_must_be_placed(phantom):
+    # bone only above z = 0: the cheek muscles' origins (maxilla, zygoma) have no bone to
+    # snap to although the scanned face covers them: an error naming a muscle, not a drop
+    skull = phantom["bones"].surfaces["skull"]
+    high = _cut_surface(skull, np.all(skull.points[skull.triangles][:, :, 2] > 0.0, axis=1))
+    bones = M.BoneSurfaces({"skull": high, "mandible": phantom["bones"].surfaces["mandible"]})
+    with pytest.raises(GeometryError, match=r"muscle \w+ cannot be placed although the scan "
+                                            "covers it"):
+        M.place_muscles(phantom["landmarks"], phantom["face"], bones, on_missing="outside_scan")
+    # bone and face both end 20 mm above the nasion (headsq): the frontalis lies above
+    # the scan and is left out, named; the rest is placed
+    low = _cut_surface(skull, np.all(skull.points[skull.triangles][:, :, 2] < 22.0, axis=1))
+    bones = M.BoneSurfaces({"skull": low, "mandible": phantom["bones"].surfaces["mandible"]})
+    face = phantom["face"]
+    cut_face = _cut_surface(face, np.all(face.points[face.triangles][:, :, 2] < 22.0, axis=1))
+    warn = []
+    placed = M.place_muscles(phantom["landmarks"], cut_face, bones, on_missing="outside_scan",
+                             warn=warn)
+    assert "frontalis_medial_l" not in placed and "zygomaticus_major_l" in placed
+    assert any("frontalis_medial_l" in w and "outside the scanned face" in w for w in warn)

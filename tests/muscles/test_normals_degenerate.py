@@ -1,0 +1,41 @@
+"""Vertex normals on real meshes: slivers must not stop a muscle from being placed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.errors import GeometryError
+from pipeline.muscles import vertex_normals
+
+
+def test_a_vertex_on_zero_area_triangles_takes_its_neighbours_normal():
+    # a flat square (normal +z) with one extra vertex on an edge, joined by a zero-area
+    # triangle only: marching cubes leaves such slivers on real bone
+    p = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0, 0]], float)
+    t = np.array([[0, 1, 2], [0, 2, 3], [0, 4, 1]])
+    n = vertex_normals(p, t)
+    np.testing.assert_allclose(n[4], [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(n[:4], np.tile([0, 0, 1.0], (4, 1)), atol=1e-12)
+
+
+def test_a_mesh_of_only_degenerate_triangles_is_still_an_error():
+    p = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], float)
+    with pytest.raises(GeometryError, match="degenerate"):
+        vertex_normals(p, np.array([[0, 1, 2]]))
+
+
+def test_a_collapsed_patch_of_bone_gives_no_closest_point():
+    from pipeline.muscles import SkinSurface
+
+    # a flat square and, 5 mm away, a patch of three coincident vertices (marching cubes
+    # collapses a pinched voxel configuration so): placement queries must still work and
+    # land on the square
+    p = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],
+                  [5, 5, 5], [5, 5, 5], [5, 5, 5]], float)
+    t = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]])
+    s = SkinSurface(p, t)
+    cp, d, n, _ = s.closest(np.array([[5.0, 5.0, 4.0]]))
+    np.testing.assert_allclose(cp[0], [5, 5, 0])
+    assert d[0] == pytest.approx(4.0)
+    np.testing.assert_allclose(n[0], [0, 0, 1], atol=1e-12)
