@@ -185,6 +185,7 @@ def run_pipeline(
                   progress=scaled(progress, 0.0, 0.4))
     warnings += [f"acquisition: {w}" for w in getattr(acq, "warnings", [])]
     timing["acquisition"] = time.perf_counter() - t0
+    _check_placement_landmarks(acq.face.field_data.get("landmarks", {}), acq.warnings)
     if axis is not None:
         write_text_atomic(out / "condylar_axis.json", json.dumps(axis, indent=1) + "\n")
 
@@ -229,6 +230,21 @@ def run_pipeline(
     report(progress, 1.0, "done")
     summary["expressions"] = expressions
     return summary
+
+
+def _check_placement_landmarks(found: Mapping[str, Any], warnings: Sequence[str]) -> None:
+    """Stop right after the acquisition when muscle placement would lack landmarks."""
+    from .errors import LandmarkError
+    from .muscles import PLACEMENT_LANDMARKS
+
+    missing = [n for n in PLACEMENT_LANDMARKS if n not in found]
+    if missing:
+        why = [w for w in warnings if any(n in w for n in missing) or "no nose" in w]
+        raise LandmarkError(
+            f"landmarks {', '.join(missing)} were not detected on this face"
+            + (f" ({why[0].removeprefix('landmarks: ')})" if why else "")
+            + "; muscle placement needs them: give them in a landmark file (--landmarks FILE: "
+            "JSON, CSV label,x,y,z or Slicer .mrk.json, LPS mm)")
 
 
 def _s(p: Any) -> str | None:

@@ -41,3 +41,7 @@ class SolverError(FaceFEMError, RuntimeError):
 
 class GeometryError(FaceFEMError, ValueError):
     """A mesh or surface is invalid (degenerate or flipped triangles, holes)."""
+
+
+class LandmarkError(InputError):
+    """Landmarks that a later stage needs were not detected and were not given."""

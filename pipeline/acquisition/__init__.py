@@ -7,12 +7,15 @@ Stages (each a core function over numpy arrays / :class:`pipeline.io.Volume`):
   refined by mutual information: :func:`refine_mutual_information`;
 - Canny edges per slice: :func:`canny_edges`, :func:`detect_edges`;
 - cylindrical range scan, face sector and landmarks: :func:`range_scan`,
-  :func:`face_surface`, :func:`detect_landmarks`;
+  :func:`face_surface`, :func:`detect_landmarks`; on real scans the head above the
+  neck (:func:`head_extent`, :func:`check_head`), the scanner's field of view
+  (:func:`reconstructed_region`) and straps on the skin (:func:`remove_straps`);
 - curvature-adaptive and regular mesh reduction in (u, v):
   :func:`reduce_face`, :func:`adaptive_reduction`, :func:`regular_reduction`,
   :func:`surface_deviation`, :func:`check_uv_triangulation`;
 - skull isosurface and template skull: :func:`skull_surface`, :func:`fit_template_skull`;
-  the user's mandible cut: :func:`read_mandible_cut`, :func:`mandible_cut_from_spec`;
+  the user's mandible cut: :func:`read_mandible_cut`, :func:`mandible_cut_from_spec`,
+  and the one proposed where the CT cannot separate the jaw: :func:`proposed_mandible_cut`;
 - tissue segmentation: :func:`segment_tissues`;
 - everything at once, writing a model folder: :func:`run_acquisition`,
   and the command-line entry points :func:`acquire`, :func:`register_command`,
@@ -21,7 +24,7 @@ Stages (each a core function over numpy arrays / :class:`pipeline.io.Volume`):
 """
 
 from ._edges import EdgeParameters, canny_edges, normalised_intensity
-from ._face import FaceGrid, face_grid, grid_mesh
+from ._face import FaceGrid, face_grid, grid_mesh, remove_straps
 from ._fiducials import read_point_pairs, read_points
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
 from ._mesh import SurfaceMesh, check_uv_triangulation, triangle_quality
@@ -29,10 +32,14 @@ from ._mutual_information import MIRefinement, refine_mutual_information
 from ._orient import to_lps_grid
 from ._rangescan import (
     RangeImage,
+    body_box,
     cast_rays,
+    check_head,
     find_axis,
     find_face_direction,
+    head_extent,
     head_mask,
+    reconstructed_region,
     repair_range,
 )
 from ._reduction import (
@@ -53,6 +60,7 @@ from ._run import (
     AcquisitionResult,
     acquire,
     edges_command,
+    proposed_mandible_cut,
     rangescan_command,
     register_command,
     run_acquisition,
@@ -80,7 +88,8 @@ from ._stages import (
 )
 
 __all__ = [
-    "mandible_cut_from_spec", "read_mandible_cut",
+    "mandible_cut_from_spec", "read_mandible_cut", "proposed_mandible_cut",
+    "body_box", "check_head", "head_extent", "reconstructed_region", "remove_straps",
     "AcquisitionResult", "CLASS_LABELS", "EdgeParameters", "FaceGrid", "LANDMARK_NAMES",
     "MIRefinement",
     "RangeImage", "RangeScanParameters", "RangeScanResult", "RegistrationResult",

@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import InputError
 from ..io import Volume
 
-__all__ = ["EdgeParameters", "canny_edges", "normalised_intensity"]
+__all__ = ["EdgeParameters", "canny_edges", "canny_image", "normalised_intensity"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,12 +166,22 @@ def canny_edges(
     (Z, Y, X) bool ndarray
         True on edge pixels.
     """
-    from skimage.feature import canny
-
     params = params or EdgeParameters()
     img = normalised_intensity(volume, channel=channel) if image is None else image
     if img.shape != volume.shape:
         raise InputError(f"image shape {img.shape} does not match the volume {volume.shape}")
+    return canny_image(img, params, mask=mask)
+
+
+def canny_image(
+    image: np.ndarray, params: EdgeParameters | None = None, *, mask: np.ndarray | None = None
+) -> np.ndarray:
+    """Canny edge map of every slice of a normalised ``(Z, Y, X)`` image (see
+    :func:`canny_edges`, which reads the image from a volume)."""
+    from skimage.feature import canny
+
+    params = params or EdgeParameters()
+    img = np.asarray(image)
     if params.window is not None:
         lo, hi = (float(w) for w in params.window)
         if not lo < hi:

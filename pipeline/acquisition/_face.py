@@ -18,7 +18,7 @@ from ..errors import GeometryError, InputError
 from ._mesh import SurfaceMesh
 from ._rangescan import RangeImage
 
-__all__ = ["FaceGrid", "face_grid", "grid_mesh"]
+__all__ = ["FaceGrid", "face_grid", "grid_mesh", "remove_straps"]
 
 
 @dataclasses.dataclass
@@ -42,6 +42,10 @@ class FaceGrid:
         World angle of the face direction, rad (0 = -y).
     mean_radius : float
         R_bar of the parametrisation, mm.
+    frame : (4, 4) ndarray, optional
+        Scan frame -> world, when the head was scanned upright in its own
+        frame (a tilted head): ``z``, ``axis`` and ``theta`` are of that frame,
+        and :meth:`points`, :meth:`point_at`, :meth:`at` give world points.
     """
 
     range_mm: np.ndarray
@@ -51,6 +55,7 @@ class FaceGrid:
     axis: np.ndarray
     theta_face: float
     mean_radius: float
+    frame: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -59,13 +64,39 @@ class FaceGrid:
     def world_theta(self) -> np.ndarray:
         return self.theta + self.theta_face
 
+    def world(self, pts) -> np.ndarray:
+        """Points of the scan's frame (``(..., 3)``, mm) in world coordinates: the same
+        unless the head was scanned upright in its own frame (``frame``, 4 x 4 head ->
+        world)."""
+        p = np.asarray(pts, float)
+        if self.frame is None:
+            return p
+        return p @ self.frame[:3, :3].T + self.frame[:3, 3]
+
+    def local(self, pts) -> np.ndarray:
+        """World points (``(..., 3)``, mm) in the scan's frame (inverse of :meth:`world`)."""
+        p = np.asarray(pts, float)
+        if self.frame is None:
+            return p
+        return (p - self.frame[:3, 3]) @ self.frame[:3, :3]
+
+    def at(self, r, theta, z) -> np.ndarray:
+        """World point(s) at range ``r`` (mm), relative angle ``theta`` (rad) and scan
+        height ``z`` (mm)."""
+        th = np.asarray(theta, float) + self.theta_face
+        r = np.asarray(r, float)
+        p = np.stack(np.broadcast_arrays(self.axis[0] + r * np.sin(th),
+                                         self.axis[1] - r * np.cos(th),
+                                         np.asarray(z, float)), axis=-1)
+        return self.world(p)
+
     def points(self) -> np.ndarray:
         """(Z, T, 3) skin points in world mm."""
         th = self.world_theta()
         x = self.axis[0] + self.range_mm * np.sin(th)[None, :]
         y = self.axis[1] - self.range_mm * np.cos(th)[None, :]
         z = np.broadcast_to(self.z[:, None], self.range_mm.shape)
-        return np.stack([x, y, z], axis=-1)
+        return self.world(np.stack([x, y, z], axis=-1))
 
     def point_at(self, z: float, theta: float) -> np.ndarray:
         """(3,) skin point at slice position ``z`` (mm) and relative angle ``theta`` (rad),
@@ -79,8 +110,7 @@ class FaceGrid:
         rr = (1 - fk) * ((1 - fj) * r[k0, j0] + fj * r[k0, j1]) + fk * (
             (1 - fj) * r[k1, j0] + fj * r[k1, j1]
         )
-        th = theta + self.theta_face
-        return np.array([self.axis[0] + rr * np.sin(th), self.axis[1] - rr * np.cos(th), z])
+        return self.at(rr, theta, z)
 
     def uv(self) -> np.ndarray:
         """(Z, T, 2) parameter coordinates: u = R_bar * theta, v = z (mm)."""
@@ -186,6 +216,68 @@ def face_grid(
                     float(theta_face), mean_r)
 
 
+def remove_straps(
+    grid: FaceGrid, *, width_mm: float = 8.0, height_mm: float = 0.25, min_length_mm: float = 25.0,
+    max_thickness_mm: float = 5.0, midline_mm: float = 25.0, edge_deg: float = 15.0,
+) -> tuple[FaceGrid, int]:
+    """Take straps, wires and tubes lying on the skin off the face surface.
+
+    A strap or a cable taped along the face is a thin ridge on the skin: it
+    stands above a grey opening of each slice's range profile (a disc of
+    ``width_mm`` arc length, wider than the strap) by more than ``height_mm``,
+    over a run at least ``min_length_mm`` long in z and at most
+    ``max_thickness_mm`` thick on average. Nothing on a face is like that
+    lateral of the nose: the nasal dorsum (within ``midline_mm`` of the
+    midline) and the ears (within ``edge_deg`` of the sector's edges) are
+    kept. The ridge and one sample either side are bridged over (linear
+    interpolation along the slice's profile between the skin either side) and
+    take status 2 (replaced).
+
+    Returns
+    -------
+    grid : FaceGrid
+        A new grid (the input is not modified).
+    n_removed : int
+        Samples replaced.
+    """
+    from scipy import ndimage
+
+    r = grid.range_mm
+    dth = float(np.median(np.diff(grid.theta)))
+    dz = float(np.median(np.diff(grid.z))) if len(grid.z) > 1 else 1.0
+    arc = grid.mean_radius * dth
+    w = max(3, int(round(width_mm / arc)) | 1)
+    op = ndimage.grey_opening(r, size=(1, w))
+    ridge = (r - op) > height_mm
+    lab, n = ndimage.label(ridge)
+    lateral = np.abs(grid.mean_radius * grid.theta)
+    edge = np.abs(grid.theta) > np.radians(90.0 - edge_deg) if grid.theta.size else None
+    take = np.zeros(r.shape, bool)
+    for i, sl in enumerate(ndimage.find_objects(lab), start=1):
+        if sl is None:
+            continue
+        m = lab[sl] == i
+        rows = np.nonzero(m.any(axis=1))[0]
+        length = (rows.max() - rows.min()) * dz
+        thick = float(m.sum()) / len(rows) * arc
+        cols = np.arange(sl[1].start, sl[1].stop)[m.any(axis=0)]
+        if (length >= min_length_mm and thick <= max_thickness_mm
+                and lateral[cols].min() > midline_mm and not np.all(edge[cols])):
+            take[sl] |= m
+    if not take.any():
+        return grid, 0
+    take = ndimage.binary_dilation(take, structure=np.ones((1, 3), bool))
+    # bridge each slice's profile over the ridge, linearly from the skin either side
+    r2 = r.copy()
+    cols = np.arange(r.shape[1])
+    for k in np.nonzero(take.any(axis=1))[0]:
+        ok = ~take[k]
+        if ok.sum() >= 2:
+            r2[k, ~ok] = np.interp(cols[~ok], cols[ok], r[k, ok])
+    st = np.where(take & (grid.status == 0), np.uint8(2), grid.status)
+    return dataclasses.replace(grid, range_mm=r2, status=st), int(take.sum())
+
+
 def grid_mesh(grid: FaceGrid) -> SurfaceMesh:
     """Full-resolution triangulation of the face grid, two triangles per cell.
 
@@ -219,4 +311,7 @@ def grid_mesh(grid: FaceGrid) -> SurfaceMesh:
             "theta_face_deg": float(np.degrees(grid.theta_face)),
         }
     }
+    if grid.frame is not None:  # a tilted head, scanned upright in its own frame
+        fd["parametrisation"]["v"] = "z of the head frame, mm"
+        fd["parametrisation"]["head_frame_to_world"] = grid.frame.tolist()
     return SurfaceMesh(pts, tris, pd, fd)

@@ -101,10 +101,23 @@ def _menton(mid: np.ndarray, z: np.ndarray, k_pg: int, dz: float) -> tuple[float
     a quarter circle, so menton is taken as the bottom (horizontal tangent) of the
     circle fitted to it, kept within the bracket of those two slices; with fewer than
     three contour points, or a fit outside that bracket, the last chin slice itself.
+    A chin tucked onto the neck has no step but a crease (the profile's deepest
+    point within 25 mm below pogonion, with the neck at least 1.5 mm further out
+    within 12 mm below it): menton is then the crease.
     """
     lo = max(0, k_pg - int(round(35.0 / dz)))
     if k_pg - lo < 2:
         return None
+    # a chin tucked onto the neck (a head bent forward, a supine cadaver) ends in a fold:
+    # the profile recedes below pogonion to a crease and comes forward again over the
+    # neck; the chin's lowest point is the crease itself
+    lo25 = max(0, k_pg - int(round(25.0 / dz)))
+    seg = mid[lo25 : k_pg + 1]
+    if seg.size >= 5:
+        i_f = lo25 + int(np.argmin(seg))
+        below = mid[max(0, i_f - int(round(12.0 / dz))) : i_f]
+        if lo25 < i_f < k_pg and below.size and below.max() - mid[i_f] >= 1.5:
+            return float(z[i_f]), float(mid[i_f])
     drop = np.diff(mid[lo : k_pg + 1])  # mid[k+1] - mid[k] > 0 where the range falls going down
     k_next = lo + int(np.argmax(drop))  # first slice below the chin
     k_last = k_next + 1
@@ -124,7 +137,7 @@ def _menton(mid: np.ndarray, z: np.ndarray, k_pg: int, dz: float) -> tuple[float
 
 def detect_landmarks(
     grid: FaceGrid, *, prominence_mm: float = 0.8, fissure_depth_mm: float = 2.5,
-    warn: list | None = None,
+    warn: list | None = None, certainty: dict | None = None,
 ) -> dict[str, list[float]]:
     """Detect facial landmarks on a face grid.
 
@@ -138,7 +151,10 @@ def detect_landmarks(
         Least depth of an open palpebral fissure below the lids (see
         :func:`_eye_corners`); shallower grooves (closed eyes) give no canthi.
     warn : list, optional
-        Names of landmarks that could not be found are reported here.
+        Names of landmarks that could not be found, or were found implausible
+        (see :func:`_check_plausible`) and dropped, are reported here.
+    certainty : dict, optional
+        Receives name -> "high" or "low: <why>" for every landmark returned.
 
     Returns
     -------
@@ -147,6 +163,7 @@ def detect_landmarks(
         (names from :data:`LANDMARK_NAMES`).
     """
     warn = [] if warn is None else warn
+    certainty = {} if certainty is None else certainty
     r = grid.range_mm
     th = grid.theta
     z = grid.z
@@ -189,7 +206,22 @@ def detect_landmarks(
     # the tip itself: the most prominent profile point near the protrusion peak
     lo, hi = max(0, i_prn - int(round(6.0 / dz))), min(len(p), i_prn + int(round(6.0 / dz)) + 1)
     i_prn = lo + int(np.argmax(p[lo:hi]))
-    out["pronasale"] = at(_refine(p, i_prn))
+    # a nose tip cut by the scan's field of view is a flat run of edge samples: the
+    # tip is the middle of the run, and the true tip lies further out
+    cut_mid = grid.status[:, max(j0 - 1, 0) : j0 + 2].max(axis=1) == 3
+    cut_run = None
+    if cut_mid[i_prn] or cut_mid[max(0, i_prn - 2) : i_prn + 3].any():
+        lab, _ = ndimage.label(cut_mid)
+        c = lab[max(0, i_prn - 2) : i_prn + 3].max()
+        ks = np.nonzero(lab == c)[0]
+        cut_run = (int(ks.min()), int(ks.max()))
+        i_prn = int(round(0.5 * (ks.min() + ks.max())))
+        out["pronasale"] = at(float(0.5 * (ks.min() + ks.max())))
+        warn.append(f"landmark pronasale: the nose tip is cut by the scan's field of view "
+                    f"(a flat run of {(ks.max() - ks.min() + 1) * dz:.0f} mm in the midline); "
+                    "pronasale is the middle of the cut and the true tip lies further anterior")
+    else:
+        out["pronasale"] = at(_refine(p, i_prn))
     maxima = _extrema(p, "max", prominence_mm)
     minima = _extrema(p, "min", prominence_mm)
 
@@ -223,7 +255,18 @@ def detect_landmarks(
             return k
 
         k_ls = walk(k_st, +1, True)  # up from the stomion to the upper lip crest
-        if k_ls < i_prn:
+        if cut_run is not None and k_ls >= cut_run[0]:
+            # the walk ran onto the cut nose: the lip crest is the highest point of the
+            # profile between the stomion and the cut, the subnasale the cut's foot
+            seg = p[k_st : cut_run[0]]
+            k_ls = k_st + int(np.argmax(seg)) if seg.size else k_st
+            if k_st < k_ls < cut_run[0]:
+                found_idx["labrale_superius"] = k_ls
+                seg = p[k_ls : cut_run[0] + 1]
+                chord = np.linspace(seg[0], seg[-1], len(seg))
+                k_sn = k_ls + int(np.argmin(seg - chord))
+                found_idx["subnasale"] = k_sn if k_ls < k_sn < cut_run[0] else cut_run[0]
+        elif k_ls < i_prn:
             found_idx["labrale_superius"] = k_ls
             k_sn = walk(k_ls, +1, False)  # then down into the subnasal corner
             if not k_ls < k_sn < i_prn or p[k_sn] >= p[k_ls]:
@@ -244,6 +287,18 @@ def detect_landmarks(
     i = i_prn
     for name, cands in (("nasion", minima), ("glabella", maxima)):
         nxt = above(cands, i)
+        if nxt is None and name == "nasion":
+            # a head bent forward has no minimum there (the forehead leans out over the
+            # nose's root): the root is then the point deepest under the chord from the
+            # nose tip to the forehead 60 mm above it, if it lies 20-55 mm above the tip
+            hi = min(len(p) - 1, i_prn + int(round(60.0 / dz)))
+            if hi - i_prn >= 3:
+                seg = p[i_prn : hi + 1]
+                chord = np.linspace(seg[0], seg[-1], len(seg))
+                k = int(np.argmax(chord - seg))
+                if (chord - seg)[k] > prominence_mm and 20.0 <= k * dz <= 55.0:
+                    nxt = i_prn + k
+                    certainty["nasion"] = "low: no concavity, deepest under the chord"
         if nxt is None:
             break
         found_idx[name] = nxt
@@ -271,9 +326,7 @@ def detect_landmarks(
         dn = r[max(0, k - h) : k, j]
         rr = min(up.max(), dn.max()) if up.size and dn.size else r[k, j]
         rr = max(rr, r[k, j])
-        thw = th[j] + grid.theta_face
-        return [float(grid.axis[0] + rr * np.sin(thw)), float(grid.axis[1] - rr * np.cos(thw)),
-                float(z[k])]
+        return [float(c) for c in grid.at(rr, th[j], z[k])]
 
     if "stomion" in found_idx:
         out["stomion"] = lip_contact(found_idx["stomion"], j0)
@@ -281,15 +334,18 @@ def detect_landmarks(
         me = _menton(mid, z, found_idx["pogonion"], dz)
         if me is not None:
             zz, rr = me
-            thw = th[j0] + grid.theta_face
-            out["menton"] = [float(grid.axis[0] + rr * np.sin(thw)),
-                             float(grid.axis[1] - rr * np.cos(thw)), float(zz)]
+            out["menton"] = [float(c) for c in grid.at(rr, th[j0], zz)]
     # mouth corners: lateral ends of the fissure (a groove in z) at the stomion level
     if "stomion" in found_idx:
         k_st = found_idx["stomion"]
         h = max(1, int(round(3.0 / dz)))
         if h <= k_st < len(z) - h:
-            groove = 0.5 * (r[k_st - h] + r[k_st + h]) - r[k_st]
+            # the fissure's depth in each column: deepest within 2 mm of the stomion's
+            # height, so that a lip line a little off the horizontal (a head scanned a
+            # degree rolled) is followed to its ends
+            w = int(round(2.0 / dz))
+            ks = range(max(h, k_st - w), min(len(z) - h, k_st + w + 1))
+            groove = np.max([0.5 * (r[k - h] + r[k + h]) - r[k] for k in ks], axis=0)
             groove = ndimage.uniform_filter1d(groove, 3)
             thr = 0.1 * max(groove[j0], prominence_mm)  # the fissure ends where it is 10% as deep
             for name, sgn in (("cheilion_l", 1), ("cheilion_r", -1)):
@@ -312,16 +368,83 @@ def detect_landmarks(
                 out[name] = [float(v) for v in (1 - f) * np.asarray(lip_contact(k_st, ja))
                              + f * np.asarray(lip_contact(k_st, ja + 1))]
     # eye corners: the ends of the open palpebral fissures, above the nose tip
-    z_ref = out["nasion"][2] if "nasion" in out else float(np.interp(i_prn, np.arange(len(z)), z)
-                                                            ) + 30.0
+    z_ref = (float(grid.local(out["nasion"])[2]) if "nasion" in out
+             else float(np.interp(i_prn, np.arange(len(z)), z)) + 30.0)
     eyes, why = _eye_corners(grid, z_ref, min_depth_mm=fissure_depth_mm)
     out.update(eyes)
     if why:
         warn.append(why)
+    _check_plausible(out, grid, warn, certainty)
+    if cut_run is not None:
+        certainty["pronasale"] = "low: the nose tip is cut by the field of view"
     for name in LANDMARK_NAMES:
         if name not in out:
             warn.append(f"landmark {name} not found automatically")
+    for name in out:
+        certainty.setdefault(name, "high")
     return {k: out[k] for k in LANDMARK_NAMES if k in out}
+
+
+#: The midline landmarks from top to bottom: each lies below the one before it.
+_PROFILE_ORDER = ("glabella", "nasion", "pronasale", "subnasale", "labrale_superius",
+                  "stomion", "labrale_inferius", "pogonion", "menton")
+
+
+def _check_plausible(out: dict, grid: FaceGrid, warn: list, certainty: dict) -> None:
+    """Drop detections that contradict a face's anatomy, with a warning naming each.
+
+    - the profile landmarks must run downwards in the anatomical order;
+    - the mouth must be 30-75 mm wide (adult cheilion-cheilion width is about
+      45-55 mm, Farkas 1994) with its corners mirrored about the stomion within
+      30 % of the width (at least 8 mm): closed lips whose fissure the range
+      image cannot see give corners at the ends of a short shallow groove,
+      which is no mouth corner;
+    - the nose tip must be the most anterior midline point between the nasion
+      and the stomion (within 2 mm).
+    """
+    prev = None
+    for name in _PROFILE_ORDER:
+        if name not in out:
+            continue
+        zn, zp = float(grid.local(out[name])[2]), float(grid.local(out[prev])[2]) if prev else 0
+        if prev is not None and zn >= zp:
+            warn.append(f"landmark {name} is implausible: it lies at z = {zn:.1f} mm, "
+                        f"not below {prev} ({zp:.1f} mm) along the head's axis; not used")
+            del out[name]
+            continue
+        prev = name
+    if "cheilion_l" in out and "cheilion_r" in out:
+        th = grid.theta_face
+        lat_dir = np.array([np.cos(th), np.sin(th), 0.0])  # patient left, across the face
+        if grid.frame is not None:
+            lat_dir = grid.frame[:3, :3] @ lat_dir
+        mid = np.asarray(out.get("stomion", out.get("pronasale", [0, 0, 0])), float)
+        lat_l = float(np.dot(np.asarray(out["cheilion_l"]) - mid, lat_dir))
+        lat_r = float(np.dot(np.asarray(out["cheilion_r"]) - mid, lat_dir))
+        width = lat_l - lat_r
+        if not 30.0 <= width <= 75.0 or abs(lat_l + lat_r) > max(8.0, 0.3 * width):
+            warn.append(
+                f"landmarks cheilion_l, cheilion_r are implausible: mouth {width:.0f} mm wide, "
+                f"corners {lat_l:+.0f} / {lat_r:+.0f} mm from the midline (expected 30-75 mm, "
+                "mirrored within 30 %; closed lips leave no fissure at CT resolution); not "
+                "used: give them in a landmark file")
+            del out["cheilion_l"], out["cheilion_r"]
+    elif "cheilion_l" in out or "cheilion_r" in out:
+        one = "cheilion_l" if "cheilion_l" in out else "cheilion_r"
+        warn.append(f"landmark {one} found without its mirror image; not used")
+        del out[one]
+    if all(k in out for k in ("pronasale", "nasion", "stomion")):
+        j0 = int(np.argmin(np.abs(grid.theta)))
+        z = grid.z
+        z_n, z_s, z_p = (float(grid.local(out[k])[2]) for k in ("nasion", "stomion",
+                                                                   "pronasale"))
+        sel = (z <= z_n) & (z >= z_s)
+        r_tip = float(np.interp(z_p, z, grid.range_mm[:, j0]))
+        r_max = float(grid.range_mm[sel, j0].max()) if sel.any() else r_tip
+        if r_tip < r_max - 2.0:
+            warn.append(f"landmark pronasale is uncertain: the midline reaches {r_max - r_tip:.1f} "
+                        "mm further out between nasion and stomion than the detected nose tip")
+            certainty["pronasale"] = "low: not the most anterior midline point"
 
 
 def _zero_crossing(depth: np.ndarray, j0: int, sgn: int, stop: float) -> float | None:
@@ -422,7 +545,6 @@ def _eye_corners(
             rr = 0.0
             for jj, wj in ((ja, 1 - f), (ja + 1, f)):
                 rr += wj * float(np.interp(kz, np.arange(len(z)), env[:, jj]))
-            thw = float(np.interp(jf, np.arange(len(th)), th)) + grid.theta_face
-            out[name] = [float(grid.axis[0] + rr * np.sin(thw)),
-                         float(grid.axis[1] - rr * np.cos(thw)), zc]
+            thr = float(np.interp(jf, np.arange(len(th)), th))
+            out[name] = [float(c) for c in grid.at(rr, thr, zc)]
     return out, None

@@ -41,6 +41,10 @@ __all__ = [
     "RangeImage",
     "head_mask",
     "find_axis",
+    "head_extent",
+    "check_head",
+    "body_box",
+    "reconstructed_region",
     "cast_rays",
     "repair_range",
     "find_face_direction",
@@ -149,6 +153,181 @@ def head_mask(
     return out
 
 
+def body_box(
+    image: np.ndarray, spacing: tuple[float, float, float], *, level: float = 0.5,
+    margin_mm: float = 12.0,
+) -> tuple[slice, slice, slice]:
+    """The (z, y, x) box around the body: the 3-D components of ``image > level`` of at
+    least 5 % of the largest, on a 2x coarser grid after a one-voxel opening (drops
+    markers, wires, noise; keeps a head that the opening splits), grown
+    by ``margin_mm`` in the slice plane (more than Canny's and the mask's reach), all
+    slices kept. The range scan works inside it: a clinical 512 x 512 slice is mostly air.
+    A volume without such a component gives the whole grid.
+    """
+    nz, ny, nx = image.shape
+    coarse = np.asarray(image[::2, ::2, ::2] > level)
+    whole = (slice(0, nz), slice(0, ny), slice(0, nx))
+    if coarse.ndim != 3 or min(coarse.shape) < 3:
+        return whole
+    coarse = ndimage.binary_opening(coarse)
+    lab, n = ndimage.label(coarse)
+    if n == 0:
+        return whole
+    sizes = np.bincount(lab.ravel())
+    sizes[0] = 0
+    big = np.nonzero(sizes >= 0.05 * sizes.max())[0]
+    _, jj, ii = np.nonzero(np.isin(lab, big))
+    sx, sy = float(spacing[0]), float(spacing[1])
+    my, mx = int(np.ceil(margin_mm / sy)) + 2, int(np.ceil(margin_mm / sx)) + 2
+    y0, y1 = max(0, 2 * int(jj.min()) - my), min(ny, 2 * int(jj.max()) + 2 + my)
+    x0, x1 = max(0, 2 * int(ii.min()) - mx), min(nx, 2 * int(ii.max()) + 2 + mx)
+    return (slice(0, nz), slice(y0, y1), slice(x0, x1))
+
+
+def reconstructed_region(volume, image: np.ndarray, *, level: float = 0.5) -> np.ndarray | None:
+    """Where the scanner reconstructed an image, when the volume says so by padding.
+
+    Clinical CT is often stored with the voxels outside the reconstruction field
+    of view (a disc or a square) set to one constant, the lowest value, while air
+    inside the field of view is noisy and higher. Skin that meets the padding is
+    cut by the field of view (a nose tip, an ear), not a boundary of the head.
+    The padding is recognised only when it is a large set of voxels at exactly
+    the minimum that touches the volume's border, and most of the air next to
+    the skin is not padding; else None.
+
+    Parameters
+    ----------
+    volume : Volume
+        The scan (LPS-aligned grid).
+    image : (Z, Y, X) float ndarray
+        Its normalised intensities (air 0, tissue 1).
+    level : float
+        Skin level on that scale.
+
+    Returns
+    -------
+    (Z, Y, X) bool ndarray or None
+        True where an image was reconstructed.
+    """
+    a = np.asarray(volume.array)
+    if a.ndim != 3 or not np.issubdtype(a.dtype, np.integer):
+        return None
+    lo = a.min()
+    pad = a == lo
+    frac = float(pad.mean())
+    if not 0.02 <= frac <= 0.9:
+        return None
+    border = np.concatenate([pad[:, 0].ravel(), pad[:, -1].ravel(), pad[:, :, 0].ravel(),
+                             pad[:, :, -1].ravel()])
+    if border.mean() < 0.05:  # padding surrounds the field of view
+        return None
+    # the air just outside the skin lies inside the reconstructed region, except where
+    # the field of view cuts the head: most of that band must not be padding (else the
+    # constant is the air itself, as in a noise-free phantom)
+    ks = np.arange(0, a.shape[0], max(1, a.shape[0] // 24))
+    body = np.asarray(image[ks]) > level
+    band = ndimage.binary_dilation(body, iterations=2) & ~body
+    band[:, [0, -1], :] = False
+    band[:, :, [0, -1]] = False
+    if not band.any() or float(pad[ks][band].mean()) > 0.3:
+        return None
+    return ~pad
+
+
+def head_extent(mask: np.ndarray, spacing: tuple[float, float, float], *,
+                smooth_mm: float = 5.0, head_ratio: float = 1.05,
+                shoulder_ratio: float = 1.3) -> dict:
+    """The slices that hold the head, above the neck, from the skin's cross-sections.
+
+    Walking down from the vertex a head's cross-section grows to its widest,
+    shrinks to the neck and, where the field of view reaches them, grows again
+    to the shoulders (twice the neck's area or more). The neck is the
+    narrowest slice with a section at least ``head_ratio`` times wider above
+    it and at least ``shoulder_ratio`` times wider below it; slices below the
+    neck are body, not head, and must not steer the cylinder axis, the face
+    direction or the vertical extent of the face. A field of view that ends
+    above the shoulders (or at the chin) has no such slice: every slice is head.
+
+    Parameters
+    ----------
+    mask : (Z, Y, X) bool ndarray
+        Per-slice skin mask (:func:`head_mask`), slices ascending in z.
+    spacing : (3,) float
+        (sx, sy, sz) in mm.
+
+    Returns
+    -------
+    dict
+        ``k_neck`` (slice index of the neck, or None), ``k_lo``/``k_hi``
+        (first/last head slice), ``area_mm2`` (smoothed areas of the
+        neck and of the widest head slice) and ``shoulders`` (bool).
+    """
+    sx, sy, sz = (float(s) for s in spacing)
+    area = mask.sum(axis=(1, 2)).astype(float) * sx * sy
+    if area.max() <= 0:
+        raise GeometryError("no head found in the volume (the skin mask is empty)")
+    w = max(1, int(round(smooth_mm / sz)))
+    a = ndimage.uniform_filter1d(area, w, mode="nearest")
+    n = len(a)
+    up = np.maximum.accumulate(a[::-1])[::-1]  # widest section at or above each slice
+    down = np.maximum.accumulate(a)  # widest at or below
+    # a neck is at least 40 cm2 (an adult's is 90-130 cm2) with at least 100 mm of head
+    # above it (neck to brows): a cut-off chin or the end of a cryosection is no neck
+    height_above = (n - 1 - np.arange(n)) * sz
+    ok = ((up >= head_ratio * a) & (down >= shoulder_ratio * a) & (a >= 4000.0)
+          & (height_above >= 100.0))
+    nz = np.nonzero(area > 0)[0]
+    k_lo, k_hi = int(nz[0]), int(nz[-1])
+    info = {"k_neck": None, "shoulders": False}
+    if ok.any():
+        k_neck = int(np.argmin(np.where(ok, a, np.inf)))
+        info.update(k_neck=k_neck, shoulders=True, neck_area_mm2=float(a[k_neck]),
+                    body_below_area_mm2=float(down[k_neck]))
+        k_lo = k_neck
+    info.update(k_lo=k_lo, k_hi=k_hi, head_area_mm2=float(a[k_lo:k_hi + 1].max()), n_slices=n)
+    return info
+
+
+def check_head(mask: np.ndarray, spacing: tuple[float, float, float], extent: dict, *,
+               min_height_mm: float = 60.0, area_cm2: tuple[float, float] = (60.0, 800.0),
+               max_aspect: float = 2.0) -> None:
+    """Refuse a volume whose body is no head, before any expensive stage.
+
+    A head (brows to chin at least, as headsq) is at least ``min_height_mm``
+    tall; its widest cross-section is 60-800 cm2 (an adult's is 150-300, a
+    child's from 100) and at most ``max_aspect`` times as long as it is broad
+    (a head's length/breadth ratio is about 1.2-1.4; a foot's or an arm's
+    section is far more elongated, a slab is too flat).
+
+    Raises
+    ------
+    GeometryError
+        Naming what was found and what a head would be.
+    """
+    sx, sy, sz = (float(s) for s in spacing)
+    k_lo, k_hi = extent["k_lo"], extent["k_hi"]
+    height = (k_hi - k_lo + 1) * sz
+    if height < min_height_mm:
+        raise GeometryError(
+            f"no head found: the body in the volume is {height:.0f} mm tall (a head, brows to "
+            f"chin, is {min_height_mm:.0f} mm or more); is this a head CT?")
+    area = mask[k_lo : k_hi + 1].sum(axis=(1, 2)) * sx * sy
+    k = k_lo + int(np.argmax(area))
+    a_cm2 = float(area.max()) / 100.0
+    if not area_cm2[0] <= a_cm2 <= area_cm2[1]:
+        raise GeometryError(
+            f"no head found: the widest cross-section of the body is {a_cm2:.0f} cm2 (a head's is "
+            f"{area_cm2[0]:.0f}-{area_cm2[1]:.0f} cm2); is this a head CT, at the right spacing?")
+    jj, ii = np.nonzero(mask[k])
+    xy = np.stack([ii * sx, jj * sy], axis=1)
+    ev = np.linalg.eigvalsh(np.cov(xy.T))
+    aspect = float(np.sqrt(ev[-1] / max(ev[0], 1e-12)))
+    if aspect > max_aspect:
+        raise GeometryError(
+            f"no head found: the body's widest cross-section is {aspect:.1f} times as long as it "
+            f"is broad (a head's is 1.2-1.4, at most {max_aspect:g}); is this a head CT?")
+
+
 def find_axis(
     mask: np.ndarray, spacing: tuple[float, float, float], origin: tuple[float, float, float]
 ) -> np.ndarray:
@@ -195,6 +374,7 @@ def cast_rays(
     mask_tolerance_mm: float | None = None,
     step_px: float = 0.5,
     refine_px: float = 0.0,
+    fov: np.ndarray | None = None,
 ) -> RangeImage:
     """Cast rays from the axis in every slice and return the raw range image.
 
@@ -221,6 +401,11 @@ def cast_rays(
         pixels above the same level).
     step_px : float
         Sampling step along the rays in pixels.
+    fov : (Z, Y, X) bool ndarray, optional
+        Where the scanner reconstructed an image (:func:`reconstructed_region`);
+        a crossing whose outer sample lies outside it is the edge of the field
+        of view, not skin: its range is kept (the data end there) and its
+        status is 3.
     refine_px : float
         The range is moved to the steepest descent of the profile (the
         gradient maximum, Canny's edge criterion) within this many pixels of
@@ -302,7 +487,13 @@ def cast_rays(
         rng[k] = np.where(has, r, np.nan)
         li = np.clip(last_in - m0, 0, shp[1] - 1)
         cut = ~has & (prof[rows, li] >= level) & (last_in < m1)
-        status[k] = np.where(has, 0, np.where(cut, 3, 1))
+        if fov is not None:
+            outer = np.stack([cc[0].reshape(shp)[rows, np.minimum(m + 2, shp[1] - 1)],
+                              cc[1].reshape(shp)[rows, np.minimum(m + 2, shp[1] - 1)]])
+            edge = ndimage.map_coordinates(fov[k].astype(np.float32), outer, order=1,
+                                           mode="nearest") < 0.999
+            cut |= has & edge
+        status[k] = np.where(cut, 3, np.where(has, 0, 1))
     z = oz + sz * np.arange(nz)
     return RangeImage(rng, theta, z, np.array([cx, cy]), status)
 

@@ -56,6 +56,7 @@ __all__ = [
     "skull_command",
     "segment_command",
     "write_range_image",
+    "proposed_mandible_cut",
 ]
 
 Progress = Callable[[float, str], None] | None
@@ -269,6 +270,7 @@ def run_acquisition(
     t = time.perf_counter()
     scan = range_scan(surface_volume, params=scan_params, edge_params=edge_params)
     warns += [f"range scan: {w}" for w in scan.warnings]
+    _refuse_gaps_across_the_face(volume, scan)
     timings["edges_and_range_scan"] = time.perf_counter() - t
 
     report(0.5, "face surface and landmarks")
@@ -300,6 +302,16 @@ def run_acquisition(
         skull, _ = fit_template_skull(
             landmarks={k: d["position"] for k, d in full.field_data["landmarks"].items()},
             face_bounds=np.stack([full.points.min(0), full.points.max(0)]), warn=sw)
+    if (skull.field_data.get("skull", {}).get("mandible_from") == "none"
+            and "stomion" in full.field_data["landmarks"]):
+        prop = proposed_mandible_cut(full.field_data["landmarks"], scan.grid.theta_face)
+        path = out / "mandible_cut_proposed.json"
+        _guard_inputs(path, inputs or [])
+        _json_dump(prop, path)
+        files[path.name] = str(path)
+        sw = [w + f"; a proposed cut is written to {path} (check it in a viewer, then pass it "
+              "back with --mandible-cut)" if w.startswith("mandible not separable") else w
+              for w in sw]
     warns += [f"skull: {w}" for w in sw]
     timings["skull"] = time.perf_counter() - t
     # the mandible as its own class in the label volume, from the skull's split
@@ -363,12 +375,74 @@ def run_acquisition(
                       n_triangles=int(len(skull.triangles))),
         "segmentation": seg.to_json(),
         "registration": reg.to_json() if reg is not None else None,
+        "volume_regularized": volume.metadata.get("regularized"),
         "files": sorted(files) + ["acquisition.json"],
     }
     _json_dump(summary, out / "acquisition.json")
     files["acquisition.json"] = str(out / "acquisition.json")
     report(1.0, "done")
     return AcquisitionResult(face, full, skull, seg, scan, reg, quality, timings, warns, files)
+
+
+def _refuse_gaps_across_the_face(volume: Volume, scan: RangeScanResult) -> None:
+    """A series regularised over missing slices (``--regularize-slices``) is refused
+    where the interpolated slab lies across the face: it could have lost the nose tip or
+    the lips, which the model would then take for anatomy."""
+    from ..errors import DicomSeriesError
+    from ..io import regularized_gaps
+
+    z0, z1 = float(scan.grid.z[0]), float(scan.grid.z[-1])
+    across = [(a, b) for a, b in regularized_gaps(volume) if a < z1 and b > z0]
+    if across:
+        a, b = across[0]
+        raise DicomSeriesError(
+            f"slices missing from the series between z = {a:.1f} and {b:.1f} mm lie across the "
+            f"face (z = {z0:.0f} to {z1:.0f} mm): interpolating them would invent its surface; "
+            "export the series again with every slice")
+
+
+def proposed_mandible_cut(landmarks: dict[str, Any], theta_face: float, *,
+                          above_stomion_mm: float = 3.0,
+                          behind_stomion_mm: float = 45.0) -> dict[str, Any]:
+    """A mandible region for the user to check when the CT does not separate the jaw.
+
+    Where the teeth are in occlusion, the jaw and the skull are one bone
+    surface at CT resolution. The region proposed is the one the project's
+    headsq tests cut by hand: the bone below the occlusal level (a plane
+    ``above_stomion_mm`` above the soft-tissue stomion, normal to the head's
+    long axis) and in front of the spine (``behind_stomion_mm`` behind the
+    stomion along the face direction). It holds the mandible's body, the
+    symphysis and the lower rami; the condyles stay with the skull, so a jaw
+    rotation about the condylar axis moves it as a rigid body. It is written
+    in the ``[[cut]]`` schema of :func:`read_mandible_cut`, with its points
+    relative to the stomion, so that it follows a corrected landmark.
+
+    Parameters
+    ----------
+    landmarks : dict name -> {"position": [x, y, z], ...} or [x, y, z]
+        Needs ``stomion``.
+    theta_face : float
+        World angle of the face direction, rad (0 = -y).
+
+    Returns
+    -------
+    dict
+        ``{"cut": [ {...} ], "note": ...}``, JSON-ready.
+    """
+    if "stomion" not in landmarks:
+        raise InputError("a proposed mandible cut needs the stomion landmark")
+    back = [-float(np.sin(theta_face)), float(np.cos(theta_face)), 0.0]  # posterior
+    off = [round(behind_stomion_mm * c, 3) for c in back]
+    return {
+        "note": ("proposed by facefem: the bone below the occlusal level and in front of the "
+                 "spine; check it against the CT (e.g. in ParaView or 3D Slicer), edit the "
+                 "planes if needed and pass the file with --mandible-cut"),
+        "cut": [{"name": "mandible_proposed", "segment": "skull",
+                 "point": {"landmark": "stomion", "offset_mm": [0.0, 0.0, above_stomion_mm]},
+                 "normal": [0.0, 0.0, -1.0], "positive": "mandible",
+                 "bounds": [{"point": {"landmark": "stomion", "offset_mm": off},
+                             "normal": [-c for c in back]}]}],
+    }
 
 
 # -- command-line entry points ---------------------------------------------------------------

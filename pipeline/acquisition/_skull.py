@@ -435,6 +435,13 @@ def skull_surface(
         )
     lab, keep, sizes = _components(mask, min_island_fraction)
     dropped = int(mask.sum() - sum(sizes))
+    # a skull is one piece (and a mandible): bone shattered into many comparable parts
+    # is a threshold above the bone or no head
+    if len(sizes) > 1 and sizes[0] < 0.4 * sum(sizes):
+        raise GeometryError(
+            f"the skull found is not one piece: its largest part holds only "
+            f"{100 * sizes[0] / sum(sizes):.0f}% of the bone, in {len(sizes)} parts of 1% or "
+            f"more; is the bone threshold ({threshold:g}) right for this scan?")
     keep_mask = np.isin(lab, keep)
     # marching cubes on the CT restricted to the kept components (plus a rim for the iso-level)
     near = ndimage.binary_dilation(keep_mask, iterations=2)

@@ -15,19 +15,24 @@ from scipy import ndimage
 
 from ..errors import GeometryError, InputError
 from ..io import Volume
-from ._edges import EdgeParameters, canny_edges, normalised_intensity
-from ._face import FaceGrid, face_grid, grid_mesh
+from ._edges import EdgeParameters, canny_edges, canny_image, normalised_intensity
+from ._face import FaceGrid, face_grid, grid_mesh, remove_straps
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
 from ._mesh import SurfaceMesh, check_uv_triangulation
 from ._mouth import split_mouth
 from ._mutual_information import refine_mutual_information
 from ._orient import to_lps_grid
+from ._pose import head_rotation, symmetry_plane
 from ._rangescan import (
     RangeImage,
+    body_box,
     cast_rays,
+    check_head,
     find_axis,
     find_face_direction,
+    head_extent,
     head_mask,
+    reconstructed_region,
     repair_range,
 )
 from ._reduction import adaptive_reduction, regular_reduction
@@ -73,6 +78,26 @@ class RangeScanParameters:
         Cylinder axis (x, y) in mm (None: automatic).
     max_hole_fraction : float
         More unrepaired-then-filled rays than this in the sector is an error.
+    below_neck_mm : float
+        Where the field of view holds the shoulders (:func:`head_extent`),
+        how far below the neck's narrowest section the face may reach (the
+        chin can hang below it).
+    remove_straps : bool
+        Take thin ridges lying along the skin (straps, wires) off the face,
+        see :func:`remove_straps`; only at in-plane voxels of 1.5 mm or finer,
+        where a strap is wider than the staircase of the voxels.
+    crop : bool
+        Scan a CT only inside the box around the body (:func:`body_box`);
+        the same surface, faster (False: the whole grid, the benchmark's
+        baseline).
+    upright : bool
+        For CT: find how the head lies (:mod:`._pose`: the skull's mirror plane
+        and the face's pogonion -> nasion line) and, when it is tilted by more
+        than ``max_tilt_deg`` from upright, scan it again upright in its own
+        frame (the face's points stay world LPS; (u, v) are of that frame).
+    max_tilt_deg : float
+        Larger tilts are scanned upright; smaller ones (a face's own profile
+        varies by about as much between people) as they lie.
     """
 
     n_theta: int = 720
@@ -85,6 +110,11 @@ class RangeScanParameters:
     z_range: tuple[float, float] | None = None
     axis: tuple[float, float] | None = None
     max_hole_fraction: float = 0.2
+    below_neck_mm: float = 20.0
+    remove_straps: bool = True
+    crop: bool = True
+    upright: bool = True
+    max_tilt_deg: float = 8.0
 
 
 @dataclasses.dataclass
@@ -238,29 +268,151 @@ def range_scan(
     """
     params = params or RangeScanParameters()
     v = to_lps_grid(volume)
-    warnings: list[str] = []
     img = normalised_intensity(v, channel=channel)
+    if edges is not None:
+        edges = np.asarray(edges, bool)
+        if edges.shape != img.shape:
+            raise InputError(f"edges shape {edges.shape} does not match the volume {img.shape}")
+    fov = reconstructed_region(v, img, level=params.level) if v.modality == "CT" else None
+    ct = v.modality == "CT"
+    try:
+        scan = _scan_image(img, fov, edges, v.spacing, v.origin, params, edge_params, crop=ct)
+        failure = None
+    except GeometryError as exc:  # a tilted head may fail where an upright one would not
+        scan, failure = None, exc
+    if not (params.upright and ct):
+        if failure is not None:
+            raise failure
+        return scan
+    plane = symmetry_plane(img, v.spacing, v.origin)
+    if plane is None:  # too little bone to tell: as it lies
+        if failure is not None:
+            raise failure
+        return scan
+    frame, pose, seen = None, None, {}
+    for _ in range(3):  # with the first scan's face, then with each upright one's
+        pose = _head_pose(plane, scan, seen)
+        rot_prev = np.eye(3) if frame is None else frame[:3, :3]
+        turn = float(np.degrees(np.arccos(np.clip(
+            (np.trace(np.asarray(pose["rotation"]) @ rot_prev.T) - 1) / 2, -1.0, 1.0))))
+        if frame is None and pose["tilt_deg"] <= params.max_tilt_deg and scan is not None:
+            scan.face_info["pose"] = dict(pose, resampled=False)
+            return scan
+        if frame is not None and turn < 2.0:
+            break
+        img_h, fov_h, spacing_h, origin_h, frame = _upright_image(img, fov, v.spacing,
+                                                                  v.origin, pose)
+        scan = _scan_image(img_h, fov_h, None, spacing_h, origin_h, params, edge_params,
+                           crop=True, frame=frame)
+    scan.face_info["pose"] = dict(pose, resampled=True)
+    scan.warnings.insert(0, (
+        f"the head lies tilted by {pose['tilt_deg']:.0f} degrees in the scanner (roll "
+        f"{pose['roll_deg']:+.0f}, pitch {pose['pitch_deg']:+.0f}): the face was scanned "
+        "upright in the head's own frame; (u, v) are of that frame, points are world LPS"))
+    return scan
+
+
+def _head_pose(plane, scan: RangeScanResult | None, seen: dict) -> dict:
+    """The head's rotation (head frame -> world) from the skull's mirror plane and, where a
+    scan found them, the face's direction and its pogonion -> nasion line.
+
+    ``seen`` holds the landmarks of the scans so far (world points, the latest of each
+    name): a tilted head may show its nasion to one scan and its pogonion to the next."""
+    normal, point, overlap = plane
+    face_dir, up_hint = np.array([0.0, -1.0, 0.0]), None  # anterior, as a supine patient lies
+    based = "the midsagittal plane only (no nasion or pogonion found)"
+    if scan is not None:
+        g = scan.grid
+        face_dir = g.at(1.0, 0.0, g.z[0]) - g.at(0.0, 0.0, g.z[0])  # world, unit
+        seen.update(detect_landmarks(g))
+    if "nasion" in seen and "pogonion" in seen:
+        hint = np.subtract(seen["nasion"], seen["pogonion"])
+        plain = head_rotation(normal, face_dir)[:, 2]
+        # a facial line 60 mm or longer within 30 degrees of the plane's own vertical; a
+        # detection on a badly tilted scan can be far off, and is not used
+        if (np.linalg.norm(hint) >= 60.0
+                and hint @ plain >= np.cos(np.radians(30.0)) * np.linalg.norm(hint)):
+            up_hint = hint
+            based = "the midsagittal plane and the pogonion -> nasion line"
+    rot = head_rotation(normal, face_dir, up_hint)
+    up, left, fwd = rot[:, 2], rot[:, 0], -rot[:, 1]
+    return {"rotation": rot.tolist(), "centre_mm": np.asarray(point).tolist(),
+            "tilt_deg": float(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0)))),
+            "roll_deg": float(np.degrees(np.arcsin(np.clip(-left[2], -1.0, 1.0)))),
+            "pitch_deg": float(np.degrees(np.arcsin(np.clip(fwd[2], -1.0, 1.0)))),
+            "symmetry_overlap": overlap, "based_on": based}
+
+
+def _scan_image(img, fov, edges, spacing, origin, params, edge_params, *, crop: bool,
+                frame: np.ndarray | None = None) -> RangeScanResult:
+    """The range scan of a normalised LPS-aligned image (see :func:`range_scan`)."""
+
+    class _Grid:  # the geometry the scan needs of a volume
+        pass
+
+    v = _Grid()
+    v.spacing, v.origin = tuple(float(c) for c in spacing), tuple(float(c) for c in origin)
+    v.array = img
+    warnings: list[str] = []
+
+    # work on the box around the body only: a 512 x 512 clinical slice is mostly air
+    # (a cryosection's background is not air, and headsq's is not marked as CT: the whole
+    # grid is scanned)
+    box = (body_box(img, v.spacing, level=params.level) if crop and params.crop
+           else tuple(slice(0, n) for n in img.shape))
+    img = img[box]
+    fov = None if fov is None else fov[box]
+    origin = tuple(float(o) + float(sp) * b.start
+                   for o, sp, b in zip(v.origin, v.spacing, box[::-1], strict=True))
     if edges is None:
-        edges = canny_edges(v, edge_params, channel=channel, image=img)
-    edges = np.asarray(edges, bool)
-    if edges.shape != img.shape:
-        raise InputError(f"edges shape {edges.shape} does not match the volume {img.shape}")
+        edges = canny_image(img, edge_params)
+    else:
+        edges = edges[box]
     s = float(params.smoothing_px)
     sm = ndimage.gaussian_filter(img, (0, s, s)) if s > 0 else img
     mask = head_mask(sm, v.spacing, level=params.level, opening_mm=params.opening_mm)
+    extent = head_extent(mask, v.spacing)
+    check_head(mask, v.spacing, extent)
+    k_lo = extent["k_lo"]
+    if extent["shoulders"]:
+        z_neck = origin[2] + v.spacing[2] * k_lo
+        warnings.append(
+            f"the field of view holds the neck and shoulders: the head is taken above the neck "
+            f"at z = {z_neck:.0f} mm (cross-section {extent['neck_area_mm2'] / 100:.0f} cm2, "
+            f"{extent['body_below_area_mm2'] / 100:.0f} cm2 below)")
     axis = (np.asarray(params.axis, float) if params.axis is not None
-            else find_axis(mask, v.spacing, v.origin))
-    touching = int(np.count_nonzero(mask[:, [0, -1], :].any(axis=(1, 2))
-                                    | mask[:, :, [0, -1]].any(axis=(1, 2))))
+            else find_axis(mask[k_lo:], v.spacing, origin))
+    shape = np.asarray(v.array).shape
+    borders = [(1, 0, box[1].start == 0), (1, -1, box[1].stop == shape[1]),
+               (2, 0, box[2].start == 0), (2, -1, box[2].stop == shape[2])]
+    touch = np.zeros(mask.shape[0], bool)
+    for ax, end, real in borders:
+        if real:
+            touch |= np.take(mask, end, axis=ax).any(axis=1)
+    touching = int(np.count_nonzero(touch))
     if touching:
         warnings.append(f"the head touches the in-slice border of the field of view in {touching} "
                         "slices: the surface there is cut")
-    raw = cast_rays(sm, edges, mask, spacing=v.spacing, origin=v.origin, axis=axis,
-                    n_theta=params.n_theta, level=params.level)
+    # the face reaches at most a chin's height below the neck's narrowest section
+    k0 = max(0, k_lo - int(round(params.below_neck_mm / v.spacing[2]))) if extent[
+        "shoulders"] else 0
+    head = np.s_[k0:]
+    raw = cast_rays(sm[head], edges[head], mask[head], spacing=v.spacing,
+                    origin=(origin[0], origin[1], origin[2] + v.spacing[2] * k0), axis=axis,
+                    n_theta=params.n_theta, level=params.level,
+                    fov=None if fov is None else fov[head])
     if not np.isfinite(raw.range_mm).any():
         raise GeometryError("no skin found along any ray: is there a head in this volume?")
     rep = repair_range(raw, outlier_mm=params.outlier_mm, window_mm=params.window_mm)
-    theta_face, info = find_face_direction(rep)
+    n_below = k_lo - k0  # slices under the neck: no say in the face direction
+    if n_below > 0:
+        rep = _drop_body_below_neck(rep, n_below)
+    theta_face, info = find_face_direction(
+        RangeImage(rep.range_mm[n_below:], rep.theta, rep.z[n_below:], rep.axis,
+                   rep.status[n_below:]))
+    info["head_extent"] = {k: v for k, v in extent.items() if not k.startswith("k_")}
+    info["head_extent"]["z_mm"] = [origin[2] + v.spacing[2] * extent["k_lo"],
+                                   origin[2] + v.spacing[2] * extent["k_hi"]]
     info["face_direction_deg"] = float(np.degrees(theta_face))
     if abs(np.degrees(theta_face)) > FACE_WARN_DEG:
         warnings.append(
@@ -285,7 +437,88 @@ def range_scan(
     grid = face_grid(rep, theta_face, half_width_deg=params.half_width_deg,
                      z_range=params.z_range, max_hole_fraction=params.max_hole_fraction,
                      warn=warnings)
+    height = float(grid.z[-1] - grid.z[0])
+    if height < 60.0:  # brows to chin is 70 mm or more
+        raise GeometryError(
+            f"the face found is only {height:.0f} mm tall (a face, brows to chin, is 70 mm or "
+            "more): the field of view may cut it, or this is no head")
+    # a 3-5 mm strap is only told from the staircase of coarse voxels at 1.5 mm or finer
+    if params.remove_straps and max(v.spacing[0], v.spacing[1]) <= 1.5:
+        grid, n_strap = remove_straps(grid)
+        if n_strap:
+            info["strap_samples_removed"] = n_strap
+            warnings.append(f"a strap, wire or tube on the skin was taken off the face surface "
+                            f"({n_strap} range samples, {100 * n_strap / grid.range_mm.size:.1f} "
+                            "% of the face)")
+    if frame is not None:
+        grid = dataclasses.replace(grid, frame=np.asarray(frame, float))
     return RangeScanResult(raw, rep, grid, info, warnings)
+
+
+def _upright_image(img, fov, spacing, origin, pose: dict):
+    """Resample the normalised image (and field of view) into the head's upright frame.
+
+    The head frame is the world turned about the head's centre c by the pose's
+    rotation R: x_world = R (x_head - c) + c. Its grid has the input's spacing and
+    holds the body's box; voxels from outside the input are air, outside its
+    field of view (so skin that reaches the input's border is cut, not skin).
+
+    Returns
+    -------
+    image, fov, spacing, origin, frame
+        ``frame`` (4, 4) head -> world.
+    """
+    rot = np.asarray(pose["rotation"], float)
+    c = np.asarray(pose["centre_mm"], float)
+    sp = np.asarray(spacing, float)
+    o = np.asarray(origin, float)
+    box = body_box(img, spacing)
+    lo = o + sp * np.array([box[2].start, box[1].start, box[0].start])
+    hi = o + sp * (np.array([box[2].stop, box[1].stop, box[0].stop]) - 1)
+    corners = np.array([[a, b, z] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    local = (corners - c) @ rot + c  # R^T (x - c) + c
+    o_h = local.min(axis=0)
+    n_h = np.ceil((local.max(axis=0) - o_h) / sp).astype(int) + 1
+    shape_h = (int(n_h[2]), int(n_h[1]), int(n_h[0]))
+    # input index (x, y, z) of head index (i, j, k): (R (o_h + sp*ijk - c) + c - o) / sp
+    m_xyz = (rot * sp[None, :]) / sp[:, None]
+    off_xyz = (rot @ (o_h - c) + c - o) / sp
+    perm = [2, 1, 0]  # scipy works in (z, y, x) index order
+    m = m_xyz[np.ix_(perm, perm)]
+    off = off_xyz[perm]
+    # cubic: a linear resampling blurs narrow openings (a mouth or eye fissure) by a voxel
+    sub = tuple(slice(b.start, b.stop) for b in box)
+    off_box = off - np.array([b.start for b in box], float)
+    img_h = ndimage.affine_transform(np.asarray(img[sub], np.float32), m, off_box,
+                                     output_shape=shape_h, order=3, cval=0.0, mode="constant")
+    src = (np.ones(img[sub].shape, np.float32) if fov is None
+           else np.asarray(fov[sub], np.float32))
+    fov_h = ndimage.affine_transform(src, m, off_box, output_shape=shape_h, order=0,
+                                     cval=0.0) > 0.5
+    frame = np.eye(4)
+    frame[:3, :3] = rot
+    frame[:3, 3] = c - rot @ c
+    return img_h, fov_h, tuple(sp), tuple(o_h), frame
+
+
+def _drop_body_below_neck(rep: RangeImage, n_below: int, *, jump_mm: float = 10.0
+                          ) -> RangeImage:
+    """Below the neck, skin further out than the neck above it is the shoulders, not face.
+
+    Walking down from the neck's slice, a sample more than ``jump_mm`` further
+    from the axis than the one above it (or than the neck itself) takes that
+    sample's range and status 1 (filled), so that the face sector's lower
+    corners follow the neck instead of running out onto the shoulders.
+    """
+    r = rep.range_mm.copy()
+    st = rep.status.copy()
+    ref = r[n_below]
+    for k in range(n_below - 1, -1, -1):
+        body = (r[k] > r[k + 1] + jump_mm) | (r[k] > ref + jump_mm)
+        r[k] = np.where(body, r[k + 1], r[k])
+        st[k] = np.where(body, 1, st[k])
+    return RangeImage(r, rep.theta, rep.z, rep.axis, st)
 
 
 def _nearest_vertex(points: np.ndarray, p: np.ndarray) -> int:
@@ -311,7 +544,8 @@ def face_surface(
     """
     warn = [] if warn is None else warn
     mesh = grid_mesh(scan.grid)
-    found = detect_landmarks(scan.grid, warn=warn)
+    sure: dict[str, str] = {}
+    found = detect_landmarks(scan.grid, warn=warn, certainty=sure)
     source = {k: "auto" for k in found}
     for k, p in (landmarks or {}).items():
         arr = np.asarray(p, float)
@@ -319,8 +553,11 @@ def face_surface(
             raise InputError(f"landmark {k!r} must be [x, y, z] in mm; got {p!r}")
         found[k] = arr.tolist()
         source[k] = "file"
+        sure[k] = "given"
     if landmarks:
-        warn[:] = [w for w in warn if not any(f"landmark {k} not" in w for k in landmarks)]
+        warn[:] = [w for w in warn if not any(f"landmark {k} not" in w for k in landmarks)
+                   and not ("cheilion_l, cheilion_r are implausible" in w
+                            and {"cheilion_l", "cheilion_r"} <= set(landmarks))]
     names = list(LANDMARK_NAMES) + sorted(k for k in found if k not in LANDMARK_NAMES)
     ids = np.full(mesh.n_points, -1, np.int32)
     info = {}
@@ -331,7 +568,8 @@ def face_surface(
             warn.append(f"landmark {k} lies {d:.1f} mm from the face surface")
         ids[vi] = names.index(k)
         info[k] = {"position": [float(c) for c in p], "vertex": vi, "id": names.index(k),
-                   "source": source[k], "distance_to_vertex_mm": d}
+                   "source": source[k], "certainty": sure.get(k, "high"),
+                   "distance_to_vertex_mm": d}
     mesh.point_data["landmark_id"] = ids
     mesh.field_data["landmarks"] = info
     mesh.field_data["landmark_names"] = names

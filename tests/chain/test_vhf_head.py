@@ -1,0 +1,199 @@
+"""The Visible Human Female's head (real 1 mm CT, vertex to shoulders) through the whole chain.
+
+One acquisition that stops for want of landmarks and one whole run per session, shared
+by the tests here. The hand-placed reference landmarks and the pictures they were read
+from are in ``tests/data/vhf_head/`` (see ``landmarks_reference.json`` for how).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.io import polydata_to_arrays, read_vtp
+
+from ..conftest import SHARED, require
+
+VHF = SHARED / "real_volumes" / "vhf_head"
+DATA = Path(__file__).resolve().parents[1] / "data" / "vhf_head"
+REFERENCE = json.loads((DATA / "landmarks_reference.json").read_text())["landmarks"]
+PROFILE = ("glabella", "nasion", "pronasale", "subnasale", "labrale_superius", "stomion",
+           "labrale_inferius", "pogonion", "menton")
+
+
+@pytest.fixture(scope="session")
+def vhf_path() -> Path:
+    require(f"the real head CT at {VHF}", (VHF / "vhf.1600.dcm").is_file())
+    return VHF
+
+
+@pytest.fixture(scope="session")
+def vhf_runs(vhf_path, tmp_path_factory):
+    """(stopped, model, log): a run without a landmark file, which must stop after the
+    acquisition, and the whole run with the hand-placed mouth corners (closed lips)."""
+    import subprocess
+    import sys
+
+    base = tmp_path_factory.mktemp("vhf")
+    stopped = base / "no_landmarks"
+    cmd = [sys.executable, "-m", "pipeline.cli", "run", str(vhf_path)]
+    first = subprocess.run(cmd + ["-o", str(stopped)], capture_output=True, text=True,
+                           timeout=900)
+    corners = base / "mouth_corners.json"
+    corners.write_text(json.dumps({k: REFERENCE[k] for k in ("cheilion_l", "cheilion_r")}))
+    model = base / "model"
+    second = subprocess.run(cmd + ["--landmarks", str(corners), "-o", str(model)],
+                            capture_output=True, text=True, timeout=900)
+    assert second.returncode == 0, second.stderr[-2000:]
+    return {"stopped": (stopped, first), "model": model, "log": second.stdout + second.stderr}
+
+
+@pytest.mark.slow
+def test_without_mouth_corners_the_run_stops_after_the_acquisition(vhf_runs):
+    stopped, proc = vhf_runs["stopped"]
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.splitlines() if "error" in ln]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert "cheilion_l" in lines[0] and "cheilion_r" in lines[0] and "--landmarks" in lines[0]
+    # stopped where it happened: the acquisition is there, the tissue stage never ran
+    assert (stopped / "face.vtp").is_file() and not (stopped / "springs.vtp").exists()
+
+
+@pytest.mark.slow
+def test_face_reaches_forehead_to_below_the_chin_and_ear_to_ear(vhf_runs):
+    model = vhf_runs["model"]
+    acq = json.loads((model / "acquisition.json").read_text())
+    face = polydata_to_arrays(read_vtp(model / "face.vtp"))
+    p = face["points"]
+    # the requested vertex count, plus the lower lip's twin vertices of the lip split
+    twins = int((face["point_data"]["lip_margin"] == 2).sum())
+    assert twins > 10 and len(p) == 20000 + twins
+    assert p[:, 2].min() < REFERENCE["menton"][2] - 10.0  # below the chin
+    assert p[:, 2].max() > REFERENCE["glabella"][2] + 30.0  # up the forehead
+    assert np.ptp(p[:, 0]) > 150.0  # ear to ear (the head is ~165 mm broad here)
+    # nothing of the shoulders: no point lower than 20 mm under the neck's narrowest slice
+    z_neck = acq["range_scan"]["face_candidates"]["head_extent"]["z_mm"][0]
+    assert p[:, 2].min() >= z_neck - 20.0 - 1e-6
+    # the shoulders would reach 150 mm from the axis; the face stays within the head
+    axis = np.asarray(acq["range_scan"]["axis_xy_mm"])
+    assert np.hypot(*(p[:, :2] - axis).T).max() < 125.0
+    assert abs(acq["range_scan"]["face_direction_deg"]) < 15.0  # the face looks to -y
+
+
+@pytest.mark.slow
+def test_automatic_landmarks_lie_within_3_mm_of_the_hand_placed_ones(vhf_runs):
+    acq = json.loads((vhf_runs["model"] / "acquisition.json").read_text())
+    lms = acq["landmarks"]
+    err = {k: float(np.linalg.norm(np.subtract(lms[k]["position"], REFERENCE[k])))
+           for k in PROFILE}
+    assert all(lms[k]["source"] == "auto" for k in PROFILE)
+    assert max(err.values()) < 3.0, err
+    # the nose tip is cut by the field of view: said, and the landmark marked less sure
+    assert lms["pronasale"]["certainty"].startswith("low")
+    assert any("nose tip is cut" in w for w in acq["warnings"])
+    # closed lips: without a landmark file the detector's corners were implausible, said
+    # so, and were not used; with the file, the given ones are
+    first = json.loads((vhf_runs["stopped"][0] / "acquisition.json").read_text())
+    assert any("cheilion_l, cheilion_r are implausible" in w for w in first["warnings"])
+    assert "cheilion_l" not in first["landmarks"]
+    assert lms["cheilion_l"]["source"] == "file"
+    assert not any("implausible" in w for w in acq["warnings"])
+
+
+@pytest.mark.slow
+def test_every_template_muscle_is_placed_and_every_emotion_moves_the_face(vhf_runs):
+    from pipeline.facs import EMOTIONS
+    from pipeline.muscles import load_template
+
+    model = vhf_runs["model"]
+    placed = json.loads((model / "muscles.json").read_text())["muscle"]
+    names = {f"{m['name']}_{m['side']}" if m.get("side") else m["name"] for m in placed}
+    assert names == set(load_template().muscles)
+    rest = polydata_to_arrays(read_vtp(model / "emotions" / "rest.vtp"))["points"]
+    for e in EMOTIONS:
+        pts = polydata_to_arrays(read_vtp(model / "emotions" / f"{e}.vtp"))["points"]
+        assert np.linalg.norm(pts - rest, axis=1).max() > 1.0, e
+    run = json.loads((model / "run.json").read_text())
+    assert run["seconds"]["total"] > 0
+
+
+@pytest.mark.slow
+def test_a_mandible_cut_is_proposed_and_cuts_the_jaw(vhf_runs, vhf_path):
+    from pipeline.acquisition import read_mandible_cut
+
+    model = vhf_runs["model"]
+    acq = json.loads((model / "acquisition.json").read_text())
+    assert acq["skull"]["mandible_from"] == "none"
+    assert any("mandible_cut_proposed.json" in w for w in acq["warnings"])
+    lms = {k: d["position"] for k, d in acq["landmarks"].items()}
+    cut = read_mandible_cut(model / "mandible_cut_proposed.json", landmarks=lms)
+    skull = polydata_to_arrays(read_vtp(model / "skull.vtp"))["points"]
+    inside = cut.inside(skull)
+    z_st = lms["stomion"][2]
+    # the jaw's region: below the occlusal level, never the cranium above the nose
+    assert inside.sum() > 1000
+    assert skull[inside, 2].max() <= z_st + 3.0 + 1e-6
+    assert not inside[skull[:, 2] > lms["nasion"][2]].any()
+    # the bony chin (in front, under the stomion) is in it
+    chin = (skull[:, 2] < z_st - 15) & (skull[:, 1] < lms["pogonion"][1] + 15)
+    assert chin.any() and inside[chin].mean() > 0.9
+
+
+@pytest.mark.slow
+def test_no_identity_tag_of_the_headers_reaches_any_output(vhf_runs, vhf_path):
+    import pydicom
+
+    ds = pydicom.dcmread(vhf_path / "vhf.1600.dcm", stop_before_pixels=True)
+    tags = [str(ds.get(k, "")).strip() for k in ("PatientName", "PatientID", "PatientBirthDate")]
+    tags = [t for t in tags if len(t) >= 3]
+    assert len(tags) == 3, "the headers hold placeholder identity tags to look for"
+    folders = [vhf_runs["model"], vhf_runs["stopped"][0]]
+    files = [f for d in folders for f in d.rglob("*") if f.is_file()]
+    assert len(files) > 15
+    # long tags cannot occur by chance in compressed bytes: every byte of every file
+    long = [t.encode() for t in tags if len(t) >= 8]
+    assert long
+    for f in files:
+        blob = f.read_bytes()
+        assert not any(n in blob for n in long), f.name
+    # every tag in every text, in every VTK file's strings (field data, array names)
+    # decoded, and in what the runs printed
+    for f in files:
+        if f.suffix in (".json", ".csv", ".toml", ".pvd", ".txt"):
+            text = f.read_text()
+        elif f.suffix in (".vtp", ".vti"):
+            text = _vtk_strings(f)
+        else:
+            continue
+        for t in tags:
+            assert t not in text and t.replace("^", " ") not in text, (f.name, t)
+    for t in tags:
+        assert t not in vhf_runs["log"] and t not in vhf_runs["stopped"][1].stderr
+
+
+def _vtk_strings(path: Path) -> str:
+    """All strings a VTK XML file holds once read: field data (string and char arrays)
+    and the names of its arrays."""
+    from vtkmodules.vtkIOXML import vtkXMLImageDataReader, vtkXMLPolyDataReader
+
+    r = vtkXMLPolyDataReader() if path.suffix == ".vtp" else vtkXMLImageDataReader()
+    r.SetFileName(str(path))
+    r.Update()
+    data = r.GetOutput()
+    out = []
+    fd = data.GetFieldData()
+    for i in range(fd.GetNumberOfArrays()):
+        arr = fd.GetAbstractArray(i)
+        out.append(arr.GetName() or "")
+        if arr.IsA("vtkStringArray"):
+            out += [arr.GetValue(j) for j in range(arr.GetNumberOfValues())]
+        elif arr.GetDataTypeAsString() in ("char", "signed char", "unsigned char"):
+            from vtkmodules.util.numpy_support import vtk_to_numpy
+
+            out.append(bytes(vtk_to_numpy(arr).astype(np.uint8)).decode("utf-8", "replace"))
+    for attrs in (data.GetPointData(), data.GetCellData()):
+        out += [attrs.GetArrayName(i) or "" for i in range(attrs.GetNumberOfArrays())]
+    return "\n".join(out)
