@@ -33,6 +33,7 @@ from pipeline.acquisition import (  # noqa: E402
     surface_deviation,
 )
 from pipeline.acquisition._stages import reduce_face  # noqa: E402
+from pipeline.pictures import render_face_and_skull  # noqa: E402
 from sample_volumes import make_phantom  # noqa: E402
 
 
@@ -57,7 +58,7 @@ def main() -> None:
         res = run_acquisition(
             ph.ct, out_dir=tmp, cryo=ph.cryo, labels=ph.labels,
             fiducials=(np.array(fid["ct"]), np.array(fid["cryo"])),
-            target_vertices=args.vertices[0], picture=True,
+            target_vertices=args.vertices[0], picture=render_face_and_skull,
         )
     tim = res.timings
     total = tim["total"]

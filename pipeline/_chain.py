@@ -181,7 +181,8 @@ def run_pipeline(
                   landmarks_path=landmarks_path, labels_path=labels_path,
                   mandible_cut_path=mandible_cut_path, refine=refine,
                   target_vertices=target_vertices,
-                  picture=pictures, regularize_slices=regularize_slices,
+                  picture=_face_skull_picture if pictures else None,
+                  regularize_slices=regularize_slices,
                   progress=scaled(progress, 0.0, 0.4))
     warnings += [f"acquisition: {w}" for w in getattr(acq, "warnings", [])]
     timing["acquisition"] = time.perf_counter() - t0
@@ -204,7 +205,7 @@ def run_pipeline(
         t = time.perf_counter()
         report(progress, 0.95, "pictures of the six emotions")
         try:
-            from .algorithms.muscles import render_expressions
+            from .pictures import render_expressions
 
             render_expressions(lib, out / "emotions.png")
         except Exception as exc:  # noqa: BLE001 - a missing GPU/EGL must not lose the model
@@ -230,6 +231,13 @@ def run_pipeline(
     report(progress, 1.0, "done")
     summary["expressions"] = expressions
     return summary
+
+
+def _face_skull_picture(face, skull, path) -> None:
+    """The acquisition's ``face_skull.png``, drawn by this layer for the stage."""
+    from .pictures import render_face_and_skull
+
+    render_face_and_skull(face, skull, path)
 
 
 def _check_placement_landmarks(found: Mapping[str, Any], warnings: Sequence[str]) -> None:

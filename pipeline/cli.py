@@ -100,14 +100,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_acquire(args: argparse.Namespace) -> int:
     from ._progress import progress_bar
     from .acquisition import acquire
+    from .pictures import render_face_and_skull
 
     with progress_bar("acquire", enabled=not args.quiet) as progress:
         res = acquire(args.volume, args.output, cryo_path=args.cryo,
                       fiducials_path=args.fiducials, landmarks_path=args.landmarks,
                       labels_path=args.labels, mandible_cut_path=args.mandible_cut,
                       refine=args.refine, target_vertices=args.vertices,
-                      picture=not args.no_picture, regularize_slices=args.regularize_slices,
-                      progress=progress)
+                      picture=None if args.no_picture else render_face_and_skull,
+                      regularize_slices=args.regularize_slices, progress=progress)
     _print_warnings(res.warnings)
     if not args.quiet:
         for name, path in sorted(res.files.items()):

@@ -175,7 +175,7 @@ def run_acquisition(
     segmentation_params: SegmentationParameters | None = None,
     bone_threshold: float | None = None,
     skull_triangles: int | None = 60000,
-    picture: bool = True,
+    picture: Callable[[Any, Any, Path], Any] | None = None,
     progress: Progress = None,
     inputs: list[Any] | None = None,
 ) -> AcquisitionResult:
@@ -208,8 +208,10 @@ def run_acquisition(
         Vertex count of the reduced face mesh.
     bone_threshold : float, optional
         Skull iso-level; default the segmentation's soft/bone boundary.
-    picture : bool
-        Render ``face_skull.png`` offscreen (needs a VTK with rendering).
+    picture : callable(face, skull, path), optional
+        Draws ``face_skull.png`` (the caller's renderer, e.g.
+        :func:`pipeline.pictures.render_face_and_skull`: a stage draws no
+        pictures itself); a failure to draw is a warning, not an error.
     progress : callable(fraction, message), optional
     inputs : list of paths, optional
         Input files, which the outputs must never overwrite.
@@ -224,6 +226,9 @@ def run_acquisition(
         raise InputError("the main volume must be a scalar CT; pass colour volumes as cryo=")
     if cryo is not None and fiducials is None:
         raise InputError("a cryosection volume needs fiducials to be registered onto the CT")
+    if picture is not None and picture is not False and not callable(picture):
+        raise InputError("picture must be a renderer picture(face, skull, path) (e.g. "
+                         "pipeline.pictures.render_face_and_skull) or None")
     if int(target_vertices) < 16:
         raise InputError(f"target_vertices must be at least 16; got {target_vertices!r}")
     out = _check_out_dir(out_dir, inputs or [])
@@ -321,7 +326,7 @@ def run_acquisition(
         lab[(lab == 4) & (ref == 5)] = 5
     elif skull.field_data.get("skull", {}).get("mandible_from") == "cut":
         # the bone voxels inside the cut region, by the rule of the skull's vertices
-        from ..surgery import Cut, HalfSpace
+        from ..geometry import Cut, HalfSpace
 
         mc = skull.field_data["skull"]["mandible_cut"]
         cut = Cut(mc["name"], mc["segment"], HalfSpace(**mc["plane"]), mc["positive"],
@@ -355,9 +360,7 @@ def run_acquisition(
     if picture:
         t = time.perf_counter()
         try:
-            from ..algorithms.render import render_face_and_skull
-
-            render_face_and_skull(face, skull, out / "face_skull.png")
+            picture(face, skull, out / "face_skull.png")
             files["face_skull.png"] = str(out / "face_skull.png")
         except Exception as exc:  # noqa: BLE001 - a missing OpenGL must not lose the model
             warns.append(f"picture: face_skull.png not rendered ({type(exc).__name__}: {exc})")
@@ -470,7 +473,7 @@ def acquire(
     mandible_cut_path: str | os.PathLike | None = None,
     refine: str | None = None,
     target_vertices: int = 20000,
-    picture: bool = True,
+    picture: Callable[[Any, Any, Path], Any] | None = None,
     progress: Progress = None,
     regularize_slices: bool = False,
 ) -> AcquisitionResult:

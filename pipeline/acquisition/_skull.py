@@ -53,18 +53,16 @@ import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
 
 from ..errors import FormatError, GeometryError, InputError, VolumeReadError
+from ..geometry import Cut, cut_from_spec
 from ..io import Volume
 from ._mesh import SurfaceMesh
 from ._orient import to_lps_grid
-
-if TYPE_CHECKING:
-    from ..surgery import Cut
 
 __all__ = ["skull_surface", "fit_template_skull", "SkullTemplate", "phantom_template",
            "read_mandible_cut", "mandible_cut_from_spec"]
@@ -93,8 +91,7 @@ def decimate_quadric(mesh: SurfaceMesh, target_triangles: int) -> SurfaceMesh:
     """
     from vtkmodules.vtkFiltersCore import vtkQuadricDecimation
 
-    from ..algorithms._vtk import run_algorithm
-    from ..io import polydata_from_arrays, polydata_to_arrays
+    from ..io import polydata_from_arrays, polydata_to_arrays, run_algorithm
 
     n = len(mesh.triangles)
     if target_triangles >= n:
@@ -193,8 +190,6 @@ def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, A
         finite numbers; a zero normal; an unknown landmark; other segment
         names. The message starts with ``source`` and names the key.
     """
-    from ..surgery._segments import _cut_from_spec  # lazy: surgery is downstream
-
     try:
         if not isinstance(spec, Mapping):
             raise InputError(f"a mandible cut must be a table (JSON object), got "
@@ -226,7 +221,7 @@ def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, A
             raise InputError(f"'description' must be a string, got {body['description']!r}")
         refs = _reference_landmarks(landmarks)
         try:
-            cut = _cut_from_spec(cut_name, body, refs)
+            cut = cut_from_spec(cut_name, body, refs)
         except InputError as exc:
             if "unknown reference point" in str(exc) and not refs:
                 raise InputError(f"{exc} (a landmark-relative cut needs the face landmarks: "
@@ -307,8 +302,6 @@ def read_mandible_cut(path: str | os.PathLike, *, landmarks: Mapping[str, Any] |
 def _load_mandible_cut(obj: Any, landmarks: Mapping[str, Any] | None
                        ) -> tuple[Cut, str, Any]:
     """(cut, source, spec as written) from a Cut, a mapping or a file path."""
-    from ..surgery._segments import Cut
-
     if isinstance(obj, Cut):
         return _check_mandible_cut(obj, f"mandible cut {obj.name!r}"), "Cut", obj.to_json()
     if isinstance(obj, Mapping):

@@ -31,5 +31,14 @@ __all__ = [
     "orientation_code", "orientation_matrix", "polydata_from_arrays", "polydata_to_arrays",
     "read_dicom_series", "read_volume", "read_vtp", "regularized_gaps", "set_field_json",
     "volume_arrays", "write_bytes_atomic", "write_dicom_series", "write_pvd",
-    "write_text_atomic", "write_volume", "write_vtp", "write_vtu",
+    "write_text_atomic", "write_volume", "write_vtp", "write_vtu", "run_algorithm",
 ]
+
+
+def run_algorithm(algorithm, port: int = 0):
+    """Update a VTK algorithm and return a shallow copy of its output; VTK errors become
+    :class:`pipeline.errors.VTKPipelineError` (:func:`pipeline.io._vtkupdate.run_algorithm`,
+    imported on first use so that ``pipeline.io`` loads without VTK)."""
+    from ._vtkupdate import run_algorithm as _run
+
+    return _run(algorithm, port)

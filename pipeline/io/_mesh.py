@@ -67,7 +67,7 @@ def read_vtp(path: str | os.PathLike) -> Any:
     """Read a ``.vtp`` file into a ``vtkPolyData``."""
     from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
 
-    from ..algorithms._vtk import run_algorithm
+    from ._vtkupdate import run_algorithm
 
     path = Path(path)
     if not path.is_file():

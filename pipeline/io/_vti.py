@@ -19,7 +19,7 @@ def read_vti(path: str | os.PathLike, *, array: str | None = None) -> Volume:
     """Read a ``.vti`` file; ``array`` picks a point-data array (default: the scalars)."""
     from vtkmodules.vtkIOXML import vtkXMLImageDataReader
 
-    from ..algorithms._vtk import run_algorithm
+    from ._vtkupdate import run_algorithm
 
     path = Path(path)
     if not path.is_file():

@@ -81,7 +81,7 @@ def _canvas(face, range_vti: Path | None, range_png: Path | None) -> UVCanvas:
     if range_vti is not None:
         from vtkmodules.vtkIOXML import vtkXMLImageDataReader
 
-        from ..algorithms._vtk import run_algorithm
+        from ..io import run_algorithm
 
         r = vtkXMLImageDataReader()
         r.SetFileName(str(range_vti))

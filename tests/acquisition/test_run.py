@@ -112,7 +112,11 @@ def test_headsq_whole_chain_with_picture(headsq_path, tmp_path):
                    'normal = [0.0, 0.0, -1.0]\n'
                    'bounds = [{point = {landmark = "stomion", offset_mm = [0.0, 45.0, 0.0]}, '
                    'normal = [0.0, -1.0, 0.0]}]\n')
-    res = acquire(headsq_path, tmp_path / "model", target_vertices=5000, mandible_cut_path=cut)
+    from pipeline.pictures import render_face_and_skull
+
+    # the stage draws no pictures itself: the caller (chain, command line) hands it one
+    res = acquire(headsq_path, tmp_path / "model", target_vertices=5000, mandible_cut_path=cut,
+                  picture=render_face_and_skull)
     out = tmp_path / "model"
     assert res.scan.summary()["sector_unrepaired_holes"] == 0
     for name in ("pronasale", "stomion", "pogonion"):
@@ -149,6 +153,8 @@ def test_headsq_whole_chain_with_picture(headsq_path, tmp_path):
     for half in (left, right):
         assert np.mean(half.sum(-1) < 3 * 250) > 0.05
     assert res.timings["total"] < 60
+    with pytest.raises(InputError, match="picture must be a renderer"):
+        acquire(headsq_path, tmp_path / "m2", target_vertices=500, picture=True)
 
 
 @pytest.mark.slow
