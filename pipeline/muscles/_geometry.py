@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import GeometryError, InputError
+from .. import geometry
+from ..errors import InputError
 
 __all__ = ["check_mesh", "vertex_normals", "vertex_areas", "closest_points", "ClosestPointIndex"]
 
@@ -51,53 +52,24 @@ def _face_cross(p: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def vertex_normals(points, triangles) -> np.ndarray:
-    """Area-weighted unit vertex normals, (N, 3).
-
-    The orientation follows the triangles' winding (right-hand rule).
+    """Area-weighted unit vertex normals, (N, 3); a vertex on zero-area triangles only
+    (marching cubes and decimation make such slivers on real bone and skin) takes the
+    mean normal of its neighbours (:func:`pipeline.geometry.vertex_normals`).
 
     Raises
     ------
     GeometryError
         A vertex belongs to no triangle of non-zero area, nor do its
-        neighbours within eight rings (whose mean normal it takes otherwise).
+        neighbours within eight rings.
     """
     p, t = check_mesh(points, triangles)
-    fc = _face_cross(p, t)
-    n = np.zeros_like(p)
-    for k in range(3):
-        np.add.at(n, t[:, k], fc)
-    norm = np.linalg.norm(n, axis=1)
-    used = np.zeros(len(p), bool)
-    used[t.ravel()] = True
-    # a vertex that only touches zero-area triangles (marching cubes and decimation make
-    # such slivers on real bone and skin) takes the mean normal of its neighbours
-    for _ in range(8):
-        bad = used & (norm == 0)
-        if not bad.any():
-            break
-        unit = np.where(norm[:, None] > 0, n / np.where(norm > 0, norm, 1.0)[:, None], 0.0)
-        acc = np.zeros_like(p)
-        for a in range(3):
-            for b in range(3):
-                if a != b:
-                    np.add.at(acc, t[:, a], unit[t[:, b]])
-        n[bad] = acc[bad]
-        norm = np.linalg.norm(n, axis=1)
-    if np.any(used & (norm == 0)):
-        raise GeometryError("vertex_normals: some vertices only touch degenerate triangles, "
-                            "and so do their neighbours")
-    norm[norm == 0] = 1.0
-    return n / norm[:, None]
+    return geometry.vertex_normals(p, t, degenerate="neighbours")
 
 
 def vertex_areas(points, triangles) -> np.ndarray:
     """Lumped nodal areas (one third of each adjacent triangle), (N,) mm^2."""
     p, t = check_mesh(points, triangles)
-    a = 0.5 * np.linalg.norm(_face_cross(p, t), axis=1)
-    out = np.zeros(len(p))
-    for k in range(3):
-        np.add.at(out, t[:, k], a / 3.0)
-    return out
+    return geometry.vertex_areas(p, t)
 
 
 def _closest_on_triangles(q: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray):

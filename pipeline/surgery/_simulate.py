@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import geometry
 from ..errors import GeometryError, InputError
 from ._plan import LIMITS, RealisedPlan, SurgeryPlan, hinge_transform, realise_plan
 from ._rigid import RigidTransform
@@ -73,15 +74,9 @@ MIN_BONE_MOVE_MM = 0.1
 
 
 def vertex_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(N, 3) area-weighted unit vertex normals (winding gives the side; zero where unused)."""
-    p = np.asarray(points, float)
-    t = np.asarray(triangles, np.int64)
-    cr = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
-    n = np.zeros_like(p)
-    for k in range(3):
-        np.add.at(n, t[:, k], cr)
-    ln = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+    """(N, 3) area-weighted unit vertex normals (winding gives the side; zero where unused
+    or degenerate), :func:`pipeline.geometry.vertex_normals`."""
+    return geometry.vertex_normals(points, triangles, degenerate="zero")
 
 
 def _outward(points, triangles, centre) -> np.ndarray:

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GeometryError, InputError
+from .. import geometry
+from ..errors import InputError
 
 __all__ = ["Surface", "as_surface", "vertex_normals", "vertex_areas", "vertex_neighbours",
            "boundary_vertices"]
@@ -112,47 +113,18 @@ def as_surface(obj: Any, name: str) -> Surface:
     return surf
 
 
-def _triangle_cross(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    a, b, c = (points[tris[:, i]] for i in range(3))
-    return np.cross(b - a, c - a)
-
-
 def vertex_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """(N, 3) unit vertex normals: area-weighted sums of the triangle normals.
-
-    The orientation follows the triangles' winding (right-hand rule).
+    """(N, 3) unit vertex normals, area weighted (:func:`pipeline.geometry.vertex_normals`).
 
     Raises
     ------
     GeometryError
         A vertex whose adjacent triangles are all degenerate (zero normal).
     """
-    cr = _triangle_cross(points, tris)
-    n = np.zeros_like(points)
-    for i in range(3):
-        np.add.at(n, tris[:, i], cr)
-    norm = np.linalg.norm(n, axis=1)
-    bad = norm <= 1e-12 * max(1.0, float(np.abs(points).max()))
-    used = np.zeros(len(points), bool)
-    used[tris.ravel()] = True
-    if (bad & used).any():
-        v = int(np.flatnonzero(bad & used)[0])
-        raise GeometryError(f"face node {v} has no normal: its triangles are degenerate")
-    norm[bad] = 1.0
-    return n / norm[:, None]
+    return geometry.vertex_normals(points, tris, degenerate="raise", rel_tol=1e-12)
 
 
-def vertex_areas(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """(N,) skin area share of each vertex: a third of its adjacent triangles' area, mm^2.
-
-    The shares sum to the surface area (the "one-third-of-adjacent-triangles"
-    rule of the spring stiffness, seed eq. 19 with A the node's area).
-    """
-    area = 0.5 * np.linalg.norm(_triangle_cross(points, tris), axis=1)
-    out = np.zeros(len(points))
-    for i in range(3):
-        np.add.at(out, tris[:, i], area / 3.0)
-    return out
+vertex_areas = geometry.vertex_areas
 
 
 def vertex_neighbours(n: int, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
