@@ -32,13 +32,13 @@ from .errors import InputError
 def read_condylar_axis(path: str | os.PathLike) -> dict[str, list[float]]:
     """A condylar axis from JSON: ``{"left": [x,y,z], "right": [x,y,z]}``, or a file with
     such an entry under ``"condylar_axis"`` (e.g. the phantom's ``truth.json``)."""
-    from .errors import FormatError, VolumeReadError
+    from .errors import FormatError, ReadError
 
     path = Path(path)
     try:
         doc = json.loads(path.read_text())
     except OSError as exc:
-        raise VolumeReadError(f"cannot read condylar axis {path}: {exc.strerror}") from exc
+        raise ReadError(f"cannot read condylar axis {path}: {exc.strerror}") from exc
     except json.JSONDecodeError as exc:
         raise FormatError(f"{path}: not JSON ({exc.msg}, line {exc.lineno})") from exc
     if isinstance(doc, Mapping) and isinstance(doc.get("condylar_axis"), Mapping):

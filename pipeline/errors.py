@@ -15,15 +15,20 @@ class InputError(FaceFEMError, ValueError):
     """A parameter or an in-memory input is invalid (wrong shape, NaN, range)."""
 
 
-class VolumeReadError(FaceFEMError, OSError):
-    """A volume file or folder cannot be read (missing, corrupt, inconsistent)."""
+class ReadError(FaceFEMError, OSError):
+    """A file or folder cannot be read (missing, corrupt, inconsistent): a volume, a plan,
+    a table, an AU library, a model folder, a point file."""
 
 
-class FormatError(VolumeReadError):
+#: The earlier name, from when only volumes were read; the same class.
+VolumeReadError = ReadError
+
+
+class FormatError(ReadError):
     """A file is not in the format it claims, or is not an image at all."""
 
 
-class DicomSeriesError(VolumeReadError):
+class DicomSeriesError(ReadError):
     """A DICOM folder is not one consistent series (missing, duplicated, mixed slices)."""
 
 

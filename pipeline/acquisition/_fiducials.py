@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FormatError, InputError, VolumeReadError
+from ..errors import FormatError, InputError, ReadError
 
 __all__ = ["read_points", "read_point_pairs"]
 
@@ -69,7 +69,7 @@ def read_points(path: str | os.PathLike) -> dict[str, list[float]]:
 
     Raises
     ------
-    VolumeReadError
+    ReadError
         The file cannot be read.
     FormatError
         The content is not one of the accepted layouts.
@@ -78,7 +78,7 @@ def read_points(path: str | os.PathLike) -> dict[str, list[float]]:
     try:
         text = path.read_text(encoding="utf-8-sig")
     except OSError as exc:
-        raise VolumeReadError(f"cannot read point file {path}: {exc.strerror}") from exc
+        raise ReadError(f"cannot read point file {path}: {exc.strerror}") from exc
     where = str(path)
     if path.suffix.lower() == ".csv":
         rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
@@ -154,7 +154,7 @@ def read_point_pairs(
         try:
             doc = json.loads(path.read_text(encoding="utf-8-sig"))
         except OSError as exc:
-            raise VolumeReadError(f"cannot read fiducial file {path}: {exc.strerror}") from exc
+            raise ReadError(f"cannot read fiducial file {path}: {exc.strerror}") from exc
         except json.JSONDecodeError as exc:
             raise FormatError(f"{path}: not valid JSON ({exc.msg})") from exc
         if isinstance(doc, dict) and "fiducials" in doc:

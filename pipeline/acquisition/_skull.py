@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from ..errors import FormatError, GeometryError, InputError, VolumeReadError
+from ..errors import FormatError, GeometryError, InputError, ReadError
 from ..geometry import Cut, cut_from_spec
 from ..io import Volume
 from ._mesh import SurfaceMesh
@@ -236,7 +236,7 @@ def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, A
 def _read_cut_file(path: str | os.PathLike) -> dict:
     p = Path(path)
     if not p.is_file():
-        raise VolumeReadError(f"mandible cut file {p}: no such file")
+        raise ReadError(f"mandible cut file {p}: no such file")
     suffix = p.suffix.lower()
     if suffix not in (".json", ".toml"):
         raise FormatError(f"mandible cut file {p}: unknown extension {suffix!r}; use .json or "
@@ -244,7 +244,7 @@ def _read_cut_file(path: str | os.PathLike) -> dict:
     try:
         text = p.read_text("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise VolumeReadError(f"mandible cut file {p}: cannot be read ({exc})") from None
+        raise ReadError(f"mandible cut file {p}: cannot be read ({exc})") from None
     import tomllib
 
     try:
@@ -288,7 +288,7 @@ def read_mandible_cut(path: str | os.PathLike, *, landmarks: Mapping[str, Any] |
 
     Raises
     ------
-    VolumeReadError
+    ReadError
         No such file.
     FormatError
         Not valid JSON/TOML, or another extension.
@@ -408,7 +408,7 @@ def skull_surface(
     InputError
         A malformed cut, or one that selects no vertex or every vertex of
         the skull surface (the message names the cut and its source).
-    VolumeReadError, FormatError
+    ReadError, FormatError
         A cut file that is missing or not valid JSON/TOML.
     """
     from skimage.measure import marching_cubes

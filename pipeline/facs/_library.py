@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, InputError, VolumeReadError
+from ..errors import FormatError, InputError, ReadError
 from ._actions import EMOTIONS, FACS
 
 __all__ = ["AULibrary", "MAGIC"]
@@ -276,7 +276,7 @@ class AULibrary:
         """Read a library file; ``mmap`` maps the field stack instead of reading it."""
         path = Path(path)
         if not path.is_file():
-            raise VolumeReadError(f"cannot read AU library {path}: no such file")
+            raise ReadError(f"cannot read AU library {path}: no such file")
         with open(path, "rb") as fh:
             head = fh.read(16)
             if len(head) < 16 or head[:8] != MAGIC:

@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FormatError, InputError, VolumeReadError
+from ..errors import FormatError, InputError, ReadError
 
 __all__ = ["Muscle", "MUSCLE_TYPES", "BONES", "load_muscle_file", "parse_muscles",
            "muscles_to_dict", "mirror_muscle", "read_definition_file"]
@@ -273,7 +273,7 @@ def read_definition_file(path: str | os.PathLike) -> dict:
     """Parse a TOML or JSON definition file (by extension) into a dict."""
     path = Path(path)
     if not path.is_file():
-        raise VolumeReadError(f"cannot read {path}: no such file")
+        raise ReadError(f"cannot read {path}: no such file")
     suffix = path.suffix.lower()
     try:
         if suffix == ".toml":

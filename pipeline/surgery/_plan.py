@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FormatError, InputError, VolumeReadError
+from ..errors import FormatError, InputError, ReadError
 from ._rigid import RigidTransform
 from ._segments import (
     SkullSegments,
@@ -267,7 +267,7 @@ def load_plan(path_or_preset: str | os.PathLike) -> SurgeryPlan:
 
     Raises
     ------
-    VolumeReadError
+    ReadError
         No such file (and not a preset name).
     FormatError
         The file is not valid TOML/JSON.
@@ -281,7 +281,7 @@ def load_plan(path_or_preset: str | os.PathLike) -> SurgeryPlan:
             text = resources.files("pipeline.surgery").joinpath(f"data/{name}.toml").read_text(
                 "utf-8")
             return parse_plan(tomllib.loads(text), source=f"preset {name}")
-        raise VolumeReadError(f"surgery plan {p}: no such file (and not a preset"
+        raise ReadError(f"surgery plan {p}: no such file (and not a preset"
                               f"{suggest(name, PLAN_PRESETS)}; presets: {list(PLAN_PRESETS)})")
     text = p.read_text("utf-8")
     suffix = p.suffix.lower()

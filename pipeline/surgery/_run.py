@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, OutputError, VolumeReadError
+from ..errors import InputError, OutputError, ReadError
 from ._plan import SurgeryPlan, load_plan
 from ._simulate import FaceModel, SoftTissue, SurgeryResult, simulate_surgery
 
@@ -71,7 +71,7 @@ def _read_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text("utf-8"))
     except json.JSONDecodeError as exc:
-        raise VolumeReadError(f"{path}: not valid JSON ({exc})") from None
+        raise ReadError(f"{path}: not valid JSON ({exc})") from None
 
 
 def _landmarks_from_field(fd: Any) -> dict[str, list[float]]:
@@ -100,11 +100,11 @@ def load_model(model_dir: str | os.PathLike, *, plan: SurgeryPlan | None = None
 
     d = Path(model_dir)
     if not d.is_dir():
-        raise VolumeReadError(f"model folder {d}: no such folder")
+        raise ReadError(f"model folder {d}: no such folder")
     need = {"face": "acquisition", "skull": "acquisition", "springs": "tissue"}
     for name, stage in need.items():
         if not (d / f"{name}.vtp").is_file():
-            raise VolumeReadError(f"model folder {d}: no {name}.vtp (run the {stage} stage first)")
+            raise ReadError(f"model folder {d}: no {name}.vtp (run the {stage} stage first)")
     polys = {n: read_vtp(d / f"{n}.vtp") for n in need}
     fa = polydata_to_arrays(polys["face"])
     sa = polydata_to_arrays(polys["skull"])

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import FormatError, InputError, VolumeReadError
+from ..errors import FormatError, InputError, ReadError
 from ._surface import Surface, boundary_vertices
 from ._table import TissueTable
 
@@ -192,7 +192,7 @@ def _raw_pixels(path: Path) -> tuple[np.ndarray, float | None]:
     except ImportError as exc:  # pragma: no cover - Pillow comes with scikit-image
         raise InputError("reading map images needs Pillow (pip install pillow)") from exc
     if not path.is_file():
-        raise VolumeReadError(f"map {path}: no such file")
+        raise ReadError(f"map {path}: no such file")
     try:
         img = Image.open(path)
         img.load()

@@ -28,7 +28,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError, VolumeReadError
+from ..errors import InputError, ReadError
 from ._maps import MAP_NAMES, UVCanvas
 from ._model import TissueModel, build_tissue_model
 from ._output import face_with_maps, springs_polydata, summary, write_stiffness_png
@@ -52,7 +52,7 @@ def find_model_files(model_dir: str | os.PathLike) -> dict[str, Path | None]:
     """The input files of the tissue stage present in ``model_dir``."""
     d = Path(model_dir)
     if not d.is_dir():
-        raise VolumeReadError(f"model folder {d}: no such folder")
+        raise ReadError(f"model folder {d}: no such folder")
     files: dict[str, Path | None] = {
         "face": d / "face.vtp" if (d / "face.vtp").is_file() else None,
         "skull": d / "skull.vtp" if (d / "skull.vtp").is_file() else None,
@@ -142,7 +142,7 @@ def run_tissue(
     d = Path(model_dir)
     for need in ("face", "skull"):
         if files[need] is None:
-            raise VolumeReadError(f"model folder {d}: no {need}.vtp (run the acquisition stage "
+            raise ReadError(f"model folder {d}: no {need}.vtp (run the acquisition stage "
                                   "first)")
     face_poly = read_vtp(files["face"])
     skull_poly = read_vtp(files["skull"])

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError, VolumeReadError
+from ..errors import InputError, ReadError
 
 __all__ = [
     "TissueTable",
@@ -231,7 +231,7 @@ def load_tissue_table(path: str | os.PathLike) -> TissueTable:
 
     Raises
     ------
-    VolumeReadError
+    ReadError
         The file is missing or unreadable.
     InputError
         Bad syntax, a missing class, a non-positive or non-finite modulus;
@@ -239,7 +239,7 @@ def load_tissue_table(path: str | os.PathLike) -> TissueTable:
     """
     p = Path(path)
     if not p.is_file():
-        raise VolumeReadError(f"tissue table {p}: no such file")
+        raise ReadError(f"tissue table {p}: no such file")
     text = p.read_bytes()
     try:
         if p.suffix.lower() == ".toml":
