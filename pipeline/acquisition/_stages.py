@@ -8,6 +8,7 @@ VTK adapters (:mod:`pipeline.algorithms.acquisition`) and the command line
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -347,12 +348,8 @@ def _scan_image(img, fov, edges, spacing, origin, params, edge_params, *, crop: 
                 frame: np.ndarray | None = None) -> RangeScanResult:
     """The range scan of a normalised LPS-aligned image (see :func:`range_scan`)."""
 
-    class _Grid:  # the geometry the scan needs of a volume
-        pass
-
-    v = _Grid()
-    v.spacing, v.origin = tuple(float(c) for c in spacing), tuple(float(c) for c in origin)
-    v.array = img
+    v = SimpleNamespace(spacing=tuple(float(c) for c in spacing),
+                        origin=tuple(float(c) for c in origin), array=img)
     warnings: list[str] = []
 
     # work on the box around the body only: a 512 x 512 clinical slice is mostly air

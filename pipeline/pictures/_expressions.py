@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ._render import save_window_png, shaded_mapper
+
 __all__ = ["render_expressions"]
 
 
@@ -30,10 +32,8 @@ def render_expressions(lib, path, *, expressions=None, size=(1500, 1000), colour
     import vtkmodules.vtkRenderingFreeType  # noqa: F401 - text actors
     import vtkmodules.vtkRenderingOpenGL2  # noqa: F401 - registers the OpenGL backend
     from vtkmodules.vtkCommonCore import vtkLookupTable
-    from vtkmodules.vtkFiltersCore import vtkPolyDataNormals
     from vtkmodules.vtkRenderingCore import (
         vtkActor,
-        vtkPolyDataMapper,
         vtkRenderer,
         vtkRenderWindow,
         vtkTextActor,
@@ -41,7 +41,7 @@ def render_expressions(lib, path, *, expressions=None, size=(1500, 1000), colour
 
     from ..errors import InputError
     from ..facs import EMOTIONS
-    from ..io import polydata_from_arrays, run_algorithm
+    from ..io import polydata_from_arrays
 
     if lib.triangles is None:
         raise InputError("render_expressions: the library has no render triangles")
@@ -75,11 +75,7 @@ def render_expressions(lib, path, *, expressions=None, size=(1500, 1000), colour
         win.AddRenderer(blank)
     for k, (title, pts, mag) in enumerate(faces):
         poly = polydata_from_arrays(pts, triangles=lib.triangles, point_data={"mm": mag})
-        nf = vtkPolyDataNormals()
-        nf.SetInputData(poly)
-        nf.SplittingOff()
-        mapper = vtkPolyDataMapper()
-        mapper.SetInputData(run_algorithm(nf))
+        mapper = shaded_mapper(poly)
         mapper.SetScalarModeToUsePointFieldData()
         mapper.SelectColorArray("mm")
         mapper.SetLookupTable(lut)
@@ -103,6 +99,4 @@ def render_expressions(lib, path, *, expressions=None, size=(1500, 1000), colour
         cam.SetViewUp(0.0, 0.0, 1.0)
         ren.ResetCamera()
         win.AddRenderer(ren)
-    from ._render import save_window_png
-
     return save_window_png(win, path)

@@ -11,18 +11,27 @@ import numpy as np
 __all__ = ["render_face_and_skull", "save_window_png"]
 
 
-def _actor(mesh: Any, color: tuple[float, float, float], opacity: float = 1.0):
+def shaded_mapper(poly: Any):
+    """A mapper of ``poly`` with smooth point normals (no feature-edge splitting)."""
     from vtkmodules.vtkFiltersCore import vtkPolyDataNormals
-    from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper
+    from vtkmodules.vtkRenderingCore import vtkPolyDataMapper
 
-    from ..io import polydata_from_arrays, run_algorithm
+    from ..io import run_algorithm
 
-    poly = polydata_from_arrays(mesh.points, triangles=mesh.triangles)
     nf = vtkPolyDataNormals()
     nf.SetInputData(poly)
     nf.SplittingOff()
     mapper = vtkPolyDataMapper()
     mapper.SetInputData(run_algorithm(nf))
+    return mapper
+
+
+def _actor(mesh: Any, color: tuple[float, float, float], opacity: float = 1.0):
+    from vtkmodules.vtkRenderingCore import vtkActor
+
+    from ..io import polydata_from_arrays
+
+    mapper = shaded_mapper(polydata_from_arrays(mesh.points, triangles=mesh.triangles))
     mapper.ScalarVisibilityOff()
     actor = vtkActor()
     actor.SetMapper(mapper)
