@@ -3,7 +3,7 @@
 1. Precompute on the full phantom (a 20,000-vertex face FEM, about 80k render
    vertices at level 2): the model folder is built once (``run_pipeline``, or
    ``--model DIR`` reuses one), then the stage the CLI and the demo call,
-   ``pipeline._chain.build_au_library(model_dir)`` (read the model, assemble,
+   ``pipeline.facs.run_au_library(model_dir)`` (read the model, assemble,
    factorise, place the muscles, forces, one block solve for all AU units,
    sampling, emotions, and writing every output file), is timed per stage
    (from its progress messages), best of two runs. Baselines measured in the
@@ -67,19 +67,19 @@ def best_rate(fn, *, min_time=1.0, repeats=5):
 
 def _stamped_build(model_dir):
     """Run the chain's library stage; seconds per progress stage, and the library."""
-    from pipeline._chain import build_au_library
+    from pipeline.facs import run_au_library
 
     stamps = []
     t0 = time.perf_counter()
-    lib = build_au_library(model_dir, progress=lambda f, m: stamps.append(
+    lib = run_au_library(model_dir, progress=lambda f, m: stamps.append(
         (time.perf_counter(), m)))
     total = time.perf_counter() - t0
-    groups = {"reading the model": "read", "assembling the face FEM": "assemble",
-              "factorising": "factorise", "placing muscles": "placement",
-              "muscle forces and preview": "forces+preview",
-              "AU library: muscle forces": "load vectors",
-              "AU library: load vectors": "load vectors", "AU library: FEM solve": "solve",
-              "AU library: sampling": "sampling+emotions",
+    groups = {"reading the model": "read",
+              "assembling and factorising the face FEM": "assemble+factorise",
+              "placing muscles": "placement", "muscle fibres and forces": "forces",
+              "muscle forces": "load vectors", "load vectors": "load vectors",
+              "FEM solve": "solve", "sampling": "sampling+emotions",
+              "writing muscles_preview.vtp": "write preview",
               "writing au_library.fau": "write .fau", "writing au_library.vtp": "write .vtp",
               "writing emotions": "write emotions",
               "writing expressions.json": "write expressions.json"}
@@ -120,7 +120,7 @@ def _write_lz4(lib, folder):
 def precompute(model_dir=None):
     import tempfile
 
-    from pipeline import surgery
+    from pipeline import model
     from pipeline._chain import run_pipeline
     from sample_volumes import make_phantom, write_phantom
 
@@ -150,14 +150,9 @@ def precompute(model_dir=None):
     sizes["emotions/"] = sum(p.stat().st_size for p in (model_dir / "emotions").iterdir())
     t_lz4, size_lz4 = _write_lz4(lib, work)
     # baselines of the same size, same run: the factorisation and one block solve
-    m = surgery.load_model(model_dir)
-    t = m["tissue"]
-    basis = fem.HCTBasis(fem.TriMesh(m["face"].uv, m["face"].triangles))
-    system = fem.assemble(basis, alpha=t.alpha, beta=t.beta,
-                          springs=fem.Springs(t.point_uv, t.k))
-    fixed = fem.essential_dofs(basis, t.boundary) if t.boundary is not None and \
-        np.any(t.boundary) else None
-    solver = fem.factorize(system, essential=fixed)
+    head = model.read_model(model_dir)
+    face_solver = model.FaceSolver(head.face, head.tissue)
+    basis, solver = face_solver.basis, face_solver.factor
     n_rhs = 3 * len(lib.meta["units"])
     rhs = np.random.default_rng(0).standard_normal((basis.ndof, n_rhs))
     t0 = time.perf_counter()
@@ -236,7 +231,7 @@ def main():
         f"AU library precompute, full phantom: {pre['fem_vertices']} FEM vertices "
         f"({pre['ndof']} DOFs), {pre['render_vertices']} render vertices, {pre['fields']} "
         f"fields, {pre['n_rhs']} right-hand sides",
-        f"  build_au_library(model_dir), whole stage incl. writing: {pre['library_s']:.2f} s "
+        f"  run_au_library(model_dir), whole stage incl. writing: {pre['library_s']:.2f} s "
         f"(target < 10 s) = {pre['library_s'] / pre['factor_s']:.1f}x the factorisation",
         "  stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()),
         f"  writing {write_s:.2f} s; au_library.vtp + emotions/ with zlib {zlib_s:.2f} s "

@@ -1,9 +1,10 @@
-"""The whole chain on one patient: ``facefem run`` and the AU-library stage.
+"""The whole chain on one patient: ``facefem run``.
 
 Orchestration only: every step is a stage of its own package
-(:mod:`pipeline.acquisition`, :mod:`pipeline.tissue`, :mod:`pipeline.fem`,
-:mod:`pipeline.muscles`, :mod:`pipeline.facs`); this module reads a model
-folder, wires the stages together and reports progress.
+(:func:`pipeline.acquisition.acquire`, :func:`pipeline.tissue.run_tissue`,
+:func:`pipeline.facs.run_au_library`), each of which reads the model folder,
+runs and writes; this module wires them together, checks what the next stage
+needs and reports progress.
 
 A model folder after :func:`run_pipeline` holds the acquisition outputs
 (``face.vtp``, ``skull.vtp``, ``labels.vti``, ``range.vti``/``.png``, ...),
@@ -55,70 +56,6 @@ def read_condylar_axis(path: str | os.PathLike) -> dict[str, list[float]]:
     return axis
 
 
-def build_au_library(
-    model_dir: str | os.PathLike,
-    *,
-    landmarks: Mapping[str, Any] | None = None,
-    facs_files: Sequence[str | os.PathLike] = (),
-    level: int = 2,
-    nodal: bool = False,
-    progress: Progress | None = None,
-):
-    """Assemble the face FEM of a model folder and build its AU library there.
-
-    The folder needs ``face.vtp`` (with the tissue maps), ``skull.vtp`` and
-    ``springs.vtp``. Placed muscles in ``muscles.json`` (e.g. moved by a
-    surgery plan) are used as they are; otherwise the template is placed from
-    the landmarks. The jaw part of AUs 25-27 needs a mandible segment and a
-    condylar axis (``condylar_axis.json`` or ``truth.json`` in the folder).
-    With ``nodal`` the library keeps the FEM DOF vectors and ``au_library.fau``
-    stores them (float32); by default it holds the render fields only.
-
-    Returns
-    -------
-    pipeline.facs.AULibrary
-    """
-    from . import facs, fem, muscles
-    from .surgery import load_model
-
-    d = Path(model_dir)
-    report(progress, 0.0, "reading the model")
-    m = load_model(d)
-    polys, t = m["polys"], m["tissue"]
-    face = muscles.SkinSurface.from_polydata(polys["face"])
-    bones = muscles.BoneSurfaces.from_polydata(polys["skull"])
-    lms = dict(landmarks) if landmarks else muscles.landmarks_from_polydata(polys["face"])
-
-    report(progress, 0.05, "assembling the face FEM")
-    basis = fem.HCTBasis(fem.TriMesh(m["face"].uv, m["face"].triangles))
-    system = fem.assemble(basis, alpha=t.alpha, beta=t.beta,
-                          springs=fem.Springs(t.point_uv, t.k))
-    fixed = None
-    if t.boundary is not None and np.any(t.boundary):
-        fixed = fem.essential_dofs(basis, t.boundary)
-    report(progress, 0.1, "factorising")
-    solver = fem.factorize(system, essential=fixed)
-
-    jaw = None
-    axis = m["condylar_axis"]
-    on_mandible = np.asarray(t.segment) == 1
-    if axis is not None and on_mandible.any():
-        a, b = np.asarray(axis["left"], float), np.asarray(axis["right"], float)
-        jaw = facs.JawModel(np.asarray(t.anchor, float), on_mandible, a, a - b)
-    user = tuple(facs_files)
-    table = facs.load_facs(*user) if user else None
-
-    def on_stage(stage: str, fraction: float) -> None:
-        report(progress, 0.15 + 0.85 * fraction, stage)
-
-    lib = facs.run_au_library(d, face, bones, basis, system, solver, landmarks=lms,
-                              facs=table, jaw=jaw, level=level, muscles=m["muscles"],
-                              nodal=nodal, progress=on_stage)
-    lib.meta.setdefault("warnings", []).extend(m["warnings"])
-    report(progress, 1.0, "AU library written")
-    return lib
-
-
 def run_pipeline(
     volume_path: str | os.PathLike,
     out_dir: str | os.PathLike,
@@ -168,6 +105,7 @@ def run_pipeline(
         table of the emotions (``expressions``).
     """
     from .acquisition import acquire
+    from .facs import run_au_library
     from .io import write_text_atomic
     from .tissue import run_tissue
 
@@ -197,7 +135,7 @@ def run_pipeline(
     timing["tissue"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    lib = build_au_library(out, facs_files=facs_files, progress=scaled(progress, 0.5, 0.95))
+    lib = run_au_library(out, facs_files=facs_files, progress=scaled(progress, 0.5, 0.95))
     warnings += [f"AU library: {w}" for w in lib.meta.get("warnings", [])]
     timing["au_library"] = time.perf_counter() - t
 

@@ -37,7 +37,8 @@ def run_demo(out_dir: Path, *, size: str = "full", quiet: bool = False) -> dict:
     """Run the demo into ``out_dir`` (its earlier demo outputs are replaced)."""
     from sample_volumes import make_phantom, write_phantom
 
-    from ._chain import build_au_library, run_pipeline
+    from ._chain import run_pipeline
+    from .facs import run_au_library
     from .io import describe_volume, read_volume, write_text_atomic
     from .surgery import run_surgery_demo
 
@@ -79,7 +80,7 @@ def run_demo(out_dir: Path, *, size: str = "full", quiet: bool = False) -> dict:
             shutil.rmtree(surgery_dir)
         surgery = run_surgery_demo(model, surgery_dir, plans=SURGERY_PLANS)
         progress(0.9, "post-operative AU library")
-        build_au_library(surgery_dir / POSTOP_LIBRARY_PLAN / "model",
+        run_au_library(surgery_dir / POSTOP_LIBRARY_PLAN / "model",
                          progress=scaled(progress, 0.9, 1.0))
         summary["seconds"]["surgery"] = time.perf_counter() - t
         summary["surgery"] = {

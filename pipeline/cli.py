@@ -177,11 +177,11 @@ def _cmd_tissue(args: argparse.Namespace) -> int:
 
 
 def _cmd_library(args: argparse.Namespace) -> int:
-    from ._chain import build_au_library
     from ._progress import progress_bar
+    from .facs import run_au_library
 
     with progress_bar("AU library", enabled=not args.quiet) as progress:
-        lib = build_au_library(args.model, facs_files=tuple(args.facs), progress=progress)
+        lib = run_au_library(args.model, facs_files=tuple(args.facs), progress=progress)
     _print_warnings(lib.meta.get("warnings", []))
     if not args.quiet:
         print(f"{len(lib.names)} fields on {lib.n_vertices} render vertices in {args.model}/")
@@ -202,8 +202,8 @@ def _cmd_express(args: argparse.Namespace) -> int:
 
 
 def _cmd_surgery(args: argparse.Namespace) -> int:
-    from ._chain import build_au_library
     from ._progress import progress_bar
+    from .facs import run_au_library
     from .surgery import run_surgery
 
     with progress_bar("surgery", enabled=not args.quiet) as progress:
@@ -212,7 +212,7 @@ def _cmd_surgery(args: argparse.Namespace) -> int:
                           pictures=not args.no_pictures)
         if not args.no_library:
             progress(0.3, "post-operative AU library")
-            build_au_library(Path(args.output) / "model", facs_files=tuple(args.facs),
+            run_au_library(Path(args.output) / "model", facs_files=tuple(args.facs),
                              progress=scaled(progress, 0.3, 1.0))
     _print_warnings(run["warnings"])
     if not args.quiet:

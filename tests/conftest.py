@@ -33,3 +33,44 @@ def require(component: str, available: bool) -> None:
 def headsq_path() -> Path:
     require(f"the real head CT at {HEADSQ}", HEADSQ.is_file())
     return HEADSQ
+
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def readme_script() -> str:
+    """The README's scripting example (the python block of its *Scripting* section)."""
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Scripting", 1)[1].split("\n## ", 1)[0]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+@pytest.fixture(scope="session")
+def readme_run(tmp_path_factory):
+    """The README's scripting example run as it stands, once per session, in a folder that
+    has what ``make demo`` writes first (the full phantom in ``demo_output/phantom``).
+
+    Returns the folder and the script's variables (model, smile, post, post_smile).
+    """
+    import contextlib
+    import io
+
+    from sample_volumes import make_phantom, write_phantom
+
+    try:
+        import pyvista  # noqa: F401
+    except ImportError:
+        require("pyvista (the scripting API's meshes)", False)
+    work = tmp_path_factory.mktemp("readme")
+    write_phantom(make_phantom("full", seed=0), work / "demo_output" / "phantom")
+    old = os.getcwd()
+    out = io.StringIO()
+    os.chdir(work)
+    try:
+        scope: dict = {"__name__": "__readme__"}
+        with contextlib.redirect_stdout(out):
+            exec(compile(readme_script(), str(README), "exec"), scope)  # noqa: S102
+    finally:
+        os.chdir(old)
+    scope["stdout"] = out.getvalue()
+    return work, scope

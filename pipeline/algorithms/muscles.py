@@ -79,6 +79,7 @@ class MusclePreviewFilter(FaceFEMAlgorithm):
         from .. import muscles as M
         from ..errors import InputError
         from ..io import polydata_from_arrays
+        from ..model import Surface
 
         face_poly = vtkPolyData.GetData(in_info[0], 0)
         if face_poly is None:
@@ -86,7 +87,7 @@ class MusclePreviewFilter(FaceFEMAlgorithm):
         skull_poly = None
         if in_info[1].GetNumberOfInformationObjects() > 0:
             skull_poly = vtkPolyData.GetData(in_info[1], 0)
-        face = M.SkinSurface.from_polydata(face_poly)
+        face = Surface.from_polydata(face_poly, "face")
         bones = None if skull_poly is None else M.BoneSurfaces.from_polydata(skull_poly)
         if self._muscle_file:
             muscles = M.load_muscle_file(self._muscle_file)

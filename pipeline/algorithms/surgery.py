@@ -58,45 +58,22 @@ class SurgerySimulator(FaceFEMAlgorithm):
         from vtkmodules.vtkCommonDataModel import vtkPolyData
 
         from ..errors import InputError
-        from ..io import field_json, polydata_to_arrays
-        from ..surgery import FaceModel, SoftTissue, load_plan, simulate_surgery
-        from ..surgery._run import _landmarks_from_field, detect_condyles
+        from ..model import detect_condyles, model_from_polydata
+        from ..surgery import load_plan, simulate_model
 
         face_p = vtkPolyData.GetData(in_info[0], 0)
         skull_p = vtkPolyData.GetData(in_info[1], 0)
         springs_p = vtkPolyData.GetData(in_info[2], 0)
         if face_p is None or skull_p is None or springs_p is None:
             raise InputError("SurgerySimulator needs face, skull and springs inputs")
-        fa, sa, pa = (polydata_to_arrays(p) for p in (face_p, skull_p, springs_p))
-        pd = fa["point_data"]
-        if "u" not in pd or "v" not in pd:
-            raise InputError("SurgerySimulator: the face needs point arrays 'u' and 'v'")
-        uv = np.stack([pd["u"], pd["v"]], 1).astype(float)
-        face = FaceModel(fa["points"], uv, fa["triangles"],
-                         _landmarks_from_field(field_json(face_p, "landmarks")))
-        n_tri = len(fa["triangles"])
-        cd = fa["cell_data"]
-        if "alpha" not in cd or "beta" not in cd:
-            raise InputError("SurgerySimulator: the face needs cell arrays 'alpha' and 'beta'")
-        scd = pa["cell_data"]
-        for key in ("k", "segment", "node"):
-            if key not in scd:
-                raise InputError(f"SurgerySimulator: springs need cell array {key!r}")
-        node = np.asarray(scd["node"]).astype(np.int64)
-        tissue = SoftTissue(anchor=pa["points"][pa["lines"][:, 1]], point=face.points[node],
-                            point_uv=uv[node], k=scd["k"], segment=scd["segment"],
-                            alpha=np.asarray(cd["alpha"], float)[-n_tri:],
-                            beta=np.asarray(cd["beta"], float)[-n_tri:],
-                            boundary=np.asarray(pd["boundary"]).astype(bool)
-                            if "boundary" in pd else None, node=node)
-        seg = sa["point_data"].get("segment")
-        seg = np.zeros(len(sa["points"]), np.int64) if seg is None else np.rint(seg).astype(int)
-        axis = ({"left": list(self._axis[0]), "right": list(self._axis[1])}
-                if self._axis is not None else detect_condyles(sa["points"], seg))
-        res = simulate_surgery(face, sa["points"], sa["triangles"], seg, tissue,
-                               load_plan(self._plan_file), condylar_axis=axis,
-                               use_boundary=self._use_boundary)
-        _set_outputs(out_info, res, uv, face.triangles, seg)
+        model = model_from_polydata(face_p, skull_p, springs_p, names={
+            "face": "SurgerySimulator: the face", "springs": "SurgerySimulator: the springs"})
+        seg = model.skull_segment
+        model.condylar_axis = ({"left": list(self._axis[0]), "right": list(self._axis[1])}
+                               if self._axis is not None
+                               else detect_condyles(model.skull.points, seg))
+        res = simulate_model(model, load_plan(self._plan_file), use_boundary=self._use_boundary)
+        _set_outputs(out_info, res, model.face.uv, model.face.triangles, seg)
 
 
 def _set_outputs(out_info: Any, res: Any, uv: np.ndarray, triangles: np.ndarray,
@@ -129,10 +106,10 @@ def _set_outputs(out_info: Any, res: Any, uv: np.ndarray, triangles: np.ndarray,
 class ModelSurgerySource(FaceFEMAlgorithm):
     """A surgery plan applied to a model folder, as a VTK source (no inputs).
 
-    Reads the folder as ``facefem surgery`` does (:func:`pipeline.surgery.load_model`:
+    Reads the folder as ``facefem surgery`` does (:func:`pipeline.surgery.read_surgery_model`:
     face, skull, springs, the condylar axis from the plan, ``condylar_axis.json``,
     ``truth.json`` or the skull, and the muscles) and runs
-    :func:`pipeline.surgery.simulate_surgery`; nothing is written. Outputs and
+    :func:`pipeline.surgery.simulate_model`; nothing is written. Outputs and
     arrays are those of :class:`SurgerySimulator`. Properties: ``ModelFolder``,
     ``PlanFile`` (a TOML/JSON path or a preset name), ``UseBoundary``.
     """
@@ -161,17 +138,13 @@ class ModelSurgerySource(FaceFEMAlgorithm):
 
     def request_data(self, request: Any, in_info: Any, out_info: Any) -> None:
         from ..errors import InputError
-        from ..surgery import load_model, load_plan, simulate_surgery
+        from ..surgery import load_plan, read_surgery_model, simulate_model
 
         if not self._model:
             raise InputError("ModelSurgerySource: no model folder set")
         plan = load_plan(self._plan_file)
-        model = load_model(self._model, plan=plan)
-        sk = model["skull"]
+        model = read_surgery_model(self._model, plan)
         # the same call as run_surgery, without writing the output files
-        res = simulate_surgery(model["face"], sk["points"], sk["triangles"], sk["segment"],
-                               model["tissue"], plan, condylar_axis=model["condylar_axis"],
-                               muscles=model["muscles"], use_boundary=self._use_boundary)
-        res.warnings[:0] = model["warnings"]
+        res = simulate_model(model, plan, use_boundary=self._use_boundary)
         self.result = res
-        _set_outputs(out_info, res, model["face"].uv, model["face"].triangles, sk["segment"])
+        _set_outputs(out_info, res, model.face.uv, model.face.triangles, model.skull_segment)

@@ -12,15 +12,27 @@ Seed paper sec. 3.2 (FACS), 5 (precomputed facial actions, eq. 20-23) and 6
 * :class:`AULibrary` — ``compose(aus, emotions)`` = x0 + sum w_k dx_k as one
   float32 BLAS matrix-vector product; ``save``/``load`` (memory-mappable
   binary), ``write_vtp`` (one point array per AU), ``write_emotions`` (.pvd).
-* :func:`run_au_library` — the model-folder stage of ``facefem run`` (placement,
-  library, emotions, landmark table); :func:`express` — ``facefem express``.
+* :func:`au_library_for` — the stage over model parts: muscles placed, the library
+  built with a :class:`pipeline.model.FaceSolver`; :func:`write_au_outputs` writes it;
+  :func:`run_au_library` — the model-folder stage of ``facefem run`` (reads, runs,
+  writes); :func:`express` — ``facefem express``.
 """
 
 from ._actions import EMOTIONS, FACS, ActionUnit, Emotion, load_facs, parse_weight_args
 from ._build import JawModel, build_au_library, rotation_about_axis, unit_forces
 from ._library import MAGIC, AULibrary
-from ._run import LIBRARY_FILE, express, landmark_table, run_au_library
+from ._run import (
+    LIBRARY_FILE,
+    au_library_for,
+    express,
+    landmark_table,
+    run_au_library,
+    write_au_outputs,
+)
 
-__all__ = ["EMOTIONS", "FACS", "LIBRARY_FILE", "MAGIC", "AULibrary", "ActionUnit", "Emotion",
-           "JawModel", "build_au_library", "express", "landmark_table", "load_facs",
-           "parse_weight_args", "rotation_about_axis", "run_au_library", "unit_forces"]
+__all__ = [
+    "EMOTIONS", "FACS", "LIBRARY_FILE", "MAGIC", "AULibrary", "ActionUnit", "Emotion", "JawModel",
+    "au_library_for", "build_au_library", "express", "landmark_table", "load_facs",
+    "parse_weight_args", "rotation_about_axis", "run_au_library", "unit_forces",
+    "write_au_outputs",
+]

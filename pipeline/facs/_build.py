@@ -8,11 +8,12 @@ every DOF vector a_k to render displacements dx_k = S a_k (eq. 23).
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from .._progress import Progress, report
 from ..errors import InputError
 from ._actions import EMOTIONS, FACS, load_facs
 from ._library import AULibrary
@@ -119,7 +120,7 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
                      bones=None, fibres: dict | None = None, render_points=None,
                      emotions: Sequence[str] = EMOTIONS, keep_nodal: bool = True,
                      allow_missing: bool = False, muscle_fields: dict | None = None,
-                     progress: Callable[[str, float], None] | None = None) -> AULibrary:
+                     progress: Progress | None = None) -> AULibrary:
     """Solve every AU unit once and sample it on the render mesh.
 
     Parameters
@@ -129,7 +130,7 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
     solver : pipeline.fem.Factorization
         The factorised stiffness matrix (with the tissue springs and the
         boundary conditions).
-    surface : pipeline.muscles.SkinSurface
+    surface : pipeline.model.Surface
         The face mesh (points in the basis' vertex order, with ``uv``).
     muscles : dict name -> Muscle
         Placed muscles.
@@ -165,7 +166,6 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
     AULibrary
     """
     from .. import fem
-    from ..fem._sampling import _render_topology
 
     facs = load_facs() if facs is None else facs
     if surface.uv is None:
@@ -176,7 +176,6 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
     if jaw is not None and system is None:
         raise InputError("build_au_library: a jaw model needs the FEM system (springs)")
     t0 = time.perf_counter()
-    report = progress or (lambda stage, frac: None)
     sides: dict[str, str] = {}
     for m in muscles.values():
         sides[m.base] = sides.get(m.base, "") + m.side
@@ -184,11 +183,11 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
     units = facs.unit_muscles(sides, missing="skip" if allow_missing else "error", warn=skipped)
     names = list(units)
     u = len(names)
-    report("muscle forces", 0.0)
+    report(progress, 0.0, "muscle forces")
     forces = unit_forces(units, muscles, surface, fibres=fibres, bones=bones,
                          muscle_fields=muscle_fields)
     t_forces = time.perf_counter()
-    report("load vectors", 0.3)
+    report(progress, 0.3, "load vectors")
     f_all = np.concatenate([forces[n] for n in names], axis=1)  # (N, 3U)
     if np.array_equal(surface.uv, basis.mesh.uv):
         # forces at the mesh vertices: the HCT basis is nodal there (the value DOF's
@@ -207,16 +206,16 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
                 d = jaw.anchor_displacements(units[n]["jaw_deg"])
                 rhs[:, 3 * i:3 * i + 3] += fem.spring_rhs(system, d)
     t_rhs = time.perf_counter()
-    report("FEM solve", 0.4)
+    report(progress, 0.4, "FEM solve")
     coeffs = solver.solve(rhs)  # (ndof, 3U): one factorisation, all units
     t_solve = time.perf_counter()
-    report("sampling", 0.8)
+    report(progress, 0.8, "sampling")
     render_uv, render_tris, smat = fem.sampling_matrix(basis, level)
     r = len(render_uv)
     if render_points is None:
         # the render vertices' triangles and barycentrics are known from the sub-grid:
         # no point location needed
-        tri, bary, _ = _render_topology(basis, int(level))
+        tri, bary, _ = fem.render_topology(basis, int(level))
         x0 = np.einsum("rk,rkd->rd", bary, surface.points[basis.mesh.tris[tri]])
         x0[: surface.n_points] = surface.points
     else:
@@ -240,7 +239,7 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
         nodal[:u] = coeffs.reshape(basis.ndof, u, 3).transpose(1, 0, 2)
         nodal[u:] = coeffs_emo.reshape(basis.ndof, -1, 3).transpose(1, 0, 2)
     t_end = time.perf_counter()
-    report("done", 1.0)
+    report(progress, 1.0, "AU fields sampled")
     meta = {"units": {n: {"au": units[n]["au"], "side": units[n]["side"],
                           "muscles": units[n]["muscles"], "jaw_deg": units[n]["jaw_deg"]}
                       for n in names},

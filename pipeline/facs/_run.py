@@ -1,6 +1,8 @@
 """Model-folder stages: the AU library of a face (``facefem run``) and ``facefem express``.
 
-Files written into the model folder by :func:`run_au_library`:
+The stage (:func:`run_au_library`) reads the model (:func:`pipeline.model.read_model`),
+places the muscles and builds the library (:func:`au_library_for`) and writes
+(:func:`write_au_outputs`) into the model folder:
 
 - ``muscles.json``          placed muscles (a definition file, editable and re-loadable)
 - ``muscles_preview.vtp``   skin with force vectors / activation areas + fibre lines
@@ -14,19 +16,23 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from .._progress import Progress, report, scaled
 from ..errors import InputError
+from ..model import FILES, MANDIBLE, FaceSolver, HeadModel, Surface, read_model, write_model
 from ._actions import FACS, load_facs
 from ._build import JawModel, build_au_library
 from ._library import AULibrary
 
-__all__ = ["run_au_library", "express", "landmark_table", "LIBRARY_FILE"]
+__all__ = ["run_au_library", "au_library_for", "write_au_outputs", "express",
+           "landmark_table", "LIBRARY_FILE"]
 
-LIBRARY_FILE = "au_library.fau"
+LIBRARY_FILE = FILES["au_library"]
 
 
 def landmark_table(lib: AULibrary, landmarks: Mapping[str, object]) -> dict:
@@ -48,52 +54,44 @@ def landmark_table(lib: AULibrary, landmarks: Mapping[str, object]) -> dict:
     return out
 
 
-def run_au_library(model_dir: str | os.PathLike, face, bones, basis, system, solver, *,
+def au_library_for(solver: FaceSolver, face: Surface, bones, *,
                    landmarks: Mapping[str, object], facs: FACS | None = None,
                    jaw: JawModel | None = None, level: int = 2,
                    muscles: Mapping | None = None, nodal: bool = False,
-                   progress: Callable[[str, float], None] | None = None) -> AULibrary:
-    """Place the muscles, build the AU library and write it with the six emotions.
+                   progress: Progress | None = None):
+    """Place the muscles and build the AU library of a face (nothing is written).
 
     Parameters
     ----------
-    model_dir : path-like
-        Output folder (created).
-    face : pipeline.muscles.SkinSurface
-        The FEM face mesh with (u, v) (``SkinSurface.from_polydata(face.vtp)``).
+    solver : pipeline.model.FaceSolver
+        The face's FEM with its springs (factorised once).
+    face : pipeline.model.Surface
+        The FEM face mesh with (u, v), in the solver's vertex order.
     bones : pipeline.muscles.BoneSurfaces
-        ``BoneSurfaces.from_polydata(skull.vtp)``.
-    basis, system, solver
-        The FEM of the face (:mod:`pipeline.fem`, assembled with the tissue springs).
+        The bones the muscles originate on.
     landmarks : mapping name -> [x, y, z]
         Soft-tissue landmarks (acquisition's or a user file's). Template
         muscles that do not reach the scanned face or bone are left out, and
         AUs lose them; both are listed in ``lib.meta["warnings"]``.
     jaw : JawModel, optional
-        ``JawModel.from_tissue(tissue_model, condyle_point, condyle_axis)``.
+        The jaw's hinge with the springs that ride on the mandible.
     muscles : mapping name -> Muscle, optional
         Already placed muscles (e.g. a user's edited ``muscles.json``); checked
         against the bones and the face instead of placing the template.
     nodal : bool
-        Also keep the FEM DOF vectors and store them (float32) in
-        ``au_library.fau`` (for :meth:`AULibrary.compose_nodal`); by default the
-        file holds the render fields only.
-    """
-    from ..io import write_text_atomic
-    from ..muscles import (
-        check_attachments,
-        check_landmarks,
-        muscle_fields,
-        muscles_to_dict,
-        place_muscles,
-        write_muscle_preview,
-    )
+        Also keep the FEM DOF vectors (for :meth:`AULibrary.compose_nodal`).
+    progress : callable(fraction, message), optional
 
-    model_dir = Path(model_dir)
-    model_dir.mkdir(parents=True, exist_ok=True)
-    report = progress or (lambda stage, frac: None)
+    Returns
+    -------
+    library : AULibrary
+    placed : dict name -> Muscle
+    fields : dict name -> the muscles' fibres and forces (for the preview)
+    """
+    from ..muscles import check_attachments, check_landmarks, muscle_fields, place_muscles
+
     facs = load_facs() if facs is None else facs
-    report("placing muscles", 0.0)
+    report(progress, 0.0, "placing muscles")
     warnings: list[str] = []
     if muscles is None:
         # muscles outside the scanned face (a scan that ends at the brows) are left out and
@@ -103,31 +101,88 @@ def run_au_library(model_dir: str | os.PathLike, face, bones, basis, system, sol
     else:
         placed = dict(muscles)
         check_attachments(placed, face, bones)
-    write_text_atomic(model_dir / "muscles.json", json.dumps(muscles_to_dict(placed), indent=1))
-    report("muscle forces and preview", 0.05)
+    report(progress, 0.05, "muscle fibres and forces")
     # fibres and forces once, for the preview and the library
     fields = muscle_fields(placed, face, skull=bones)
-    write_muscle_preview(model_dir / "muscles_preview.vtp", placed, face, skull=bones,
-                         fields=fields)
-    report("AU library", 0.1)
-    lib = build_au_library(basis, solver, face, placed, facs=facs, level=level, system=system,
-                           jaw=jaw, bones=bones, allow_missing=True, muscle_fields=fields,
-                           keep_nodal=nodal,
-                           progress=lambda s, f: report(f"AU library: {s}", 0.1 + 0.7 * f))
+    lib = build_au_library(solver.basis, solver.factor, face, placed, facs=facs, level=level,
+                           system=solver.system, jaw=jaw, bones=bones, allow_missing=True,
+                           muscle_fields=fields, keep_nodal=nodal,
+                           progress=scaled(progress, 0.1, 0.9))
     lib.meta["landmarks"] = {k: [float(v) for v in p]
                              for k, p in check_landmarks(landmarks, ()).items()}
     lib.meta["warnings"] = warnings + list(lib.meta.get("skipped", []))
     lib.meta["emotion_max_mm"] = lib.check_emotions_move()
-    report("writing au_library.fau", 0.85)
-    lib.save(model_dir / LIBRARY_FILE, nodal="float32")
-    report("writing au_library.vtp", 0.87)
-    lib.write_vtp(model_dir / "au_library.vtp")
-    report("writing emotions", 0.93)
-    lib.write_emotions(model_dir / "emotions")
-    report("writing expressions.json", 0.98)
-    write_text_atomic(model_dir / "expressions.json",
-                      json.dumps(landmark_table(lib, landmarks), indent=1))
-    report("done", 1.0)
+    report(progress, 1.0, "AU library built")
+    return lib, placed, fields
+
+
+def write_au_outputs(model_dir: str | os.PathLike, lib: AULibrary, placed: Mapping,
+                     face: Surface, bones, fields: Mapping, *,
+                     progress: Progress | None = None) -> dict[str, Path]:
+    """Write the AU stage's files into a model folder (module docstring)."""
+    from ..io import write_text_atomic
+    from ..muscles import muscles_to_dict, write_muscle_preview
+
+    d = Path(model_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = write_model(HeadModel(face=face, muscles=muscles_to_dict(placed)), d,
+                        parts=("muscles",))
+    report(progress, 0.0, "writing muscles_preview.vtp")
+    paths["muscles_preview"] = write_muscle_preview(d / "muscles_preview.vtp", placed, face,
+                                                    skull=bones, fields=fields)
+    report(progress, 0.1, "writing au_library.fau")
+    paths["au_library"] = lib.save(d / LIBRARY_FILE, nodal="float32")
+    report(progress, 0.3, "writing au_library.vtp")
+    paths["au_library_vtp"] = lib.write_vtp(d / "au_library.vtp")
+    report(progress, 0.6, "writing emotions")
+    paths["emotions"] = lib.write_emotions(d / "emotions")
+    report(progress, 0.9, "writing expressions.json")
+    paths["expressions"] = write_text_atomic(
+        d / "expressions.json", json.dumps(landmark_table(lib, lib.meta["landmarks"]), indent=1))
+    report(progress, 1.0, "AU library written")
+    return paths
+
+
+def run_au_library(model_dir: str | os.PathLike, *,
+                   landmarks: Mapping[str, Any] | None = None,
+                   facs_files: Sequence[str | os.PathLike] = (), level: int = 2,
+                   nodal: bool = False, progress: Progress | None = None) -> AULibrary:
+    """The AU-library stage on a model folder: read, place the muscles, build, write.
+
+    The folder needs ``face.vtp`` (with the tissue maps), ``skull.vtp`` and
+    ``springs.vtp`` (:func:`pipeline.model.read_model`). Placed muscles in
+    ``muscles.json`` (e.g. moved by a surgery plan) are used as they are;
+    otherwise the template is placed from the landmarks (the face's unless
+    given). The jaw part of AUs 25-27 needs a mandible segment and a condylar
+    axis (``condylar_axis.json`` or ``truth.json`` in the folder). With
+    ``nodal`` the library keeps the FEM DOF vectors and ``au_library.fau``
+    stores them (float32); by default it holds the render fields only.
+    """
+    from ..muscles import BoneSurfaces, parse_muscles
+
+    d = Path(model_dir)
+    report(progress, 0.0, "reading the model")
+    model = read_model(d)
+    bones = BoneSurfaces.from_arrays(model.skull.points, model.skull.triangles,
+                                     model.skull.point_data.get("segment"))
+    lms = dict(landmarks) if landmarks else {k: v.tolist() for k, v in model.landmarks.items()}
+    placed = (parse_muscles(model.muscles, source=str(model.files["muscles"]))
+              if model.muscles is not None else None)
+    report(progress, 0.05, "assembling and factorising the face FEM")
+    solver = FaceSolver(model.face, model.tissue)
+    jaw = None
+    if model.condylar_axis is not None and model.has_mandible:
+        t = model.tissue
+        left = np.asarray(model.condylar_axis["left"], float)
+        right = np.asarray(model.condylar_axis["right"], float)
+        jaw = JawModel(np.asarray(t.anchor, float), t.segment == MANDIBLE, left, left - right)
+    table = load_facs(*facs_files) if tuple(facs_files) else None
+    lib, placed, fields = au_library_for(solver, model.face, bones, landmarks=lms, facs=table,
+                                         jaw=jaw, level=level, muscles=placed, nodal=nodal,
+                                         progress=scaled(progress, 0.15, 0.85))
+    lib.meta.setdefault("warnings", []).extend(model.warnings)
+    write_au_outputs(d, lib, placed, model.face, bones, fields,
+                     progress=scaled(progress, 0.85, 1.0))
     return lib
 
 

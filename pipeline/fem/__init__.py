@@ -79,7 +79,7 @@ from ._assembly import (
 from ._hct import DERIVATIVE_NAMES, HCTBasis
 from ._iterative import PCGResult, incomplete_cholesky, incomplete_cholesky_reference, pcg
 from ._mesh import TriMesh, square_mesh
-from ._sampling import evaluate, sample, sampling_matrix
+from ._sampling import evaluate, render_topology, sample, sampling_matrix
 from ._solve import Factorization, essential_dofs, factorize
 
 __all__ = [
@@ -101,6 +101,7 @@ __all__ = [
     "evaluate",
     "sample",
     "sampling_matrix",
+    "render_topology",
     "pcg",
     "PCGResult",
     "incomplete_cholesky",

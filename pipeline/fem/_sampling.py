@@ -13,7 +13,7 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ._hct import HCTBasis
 
-__all__ = ["evaluate", "sample", "sampling_matrix"]
+__all__ = ["evaluate", "render_topology", "sample", "sampling_matrix"]
 
 
 def _coeff_columns(basis: HCTBasis, coeffs) -> tuple[np.ndarray, bool]:
@@ -65,8 +65,12 @@ def _lattice(level: int) -> np.ndarray:
     return np.array([(i, j) for j in range(level + 1) for i in range(level + 1 - j)])
 
 
-def _render_topology(basis: HCTBasis, level: int):
+def render_topology(basis: HCTBasis, level: int):
     """Render points as (triangle, barycentric) and render triangles with shared vertices.
+
+    Returns ``(tri, bary, render_tris)``: each render point's mesh triangle (R,) and
+    barycentric coordinates there (R, 3), and the render triangles (level**2 per mesh
+    triangle).
 
     Render vertex numbering: the N mesh vertices first (so render vertex i is
     mesh vertex i), then the ``level - 1`` interior points of each edge, then the
@@ -140,7 +144,7 @@ def sampling_matrix(basis: HCTBasis, level: int):
     if int(level) != level or level < 1:
         raise InputError(f"level must be an integer >= 1, got {level!r}")
     level = int(level)
-    tri, bary, render_tris = _render_topology(basis, level)
+    tri, bary, render_tris = render_topology(basis, level)
     mesh = basis.mesh
     render_uv = np.einsum("rk,rkd->rd", bary, mesh.uv[mesh.tris[tri]])
     render_uv[: mesh.n_vertices] = mesh.uv

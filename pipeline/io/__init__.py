@@ -11,12 +11,14 @@ All writers are atomic (temporary file, then rename).
 
 from ._atomic import atomic_path, write_bytes_atomic, write_text_atomic
 from ._dicom import read_dicom_series, write_dicom_series
+from ._documents import read_document
 from ._mesh import read_vtp, write_pvd, write_vtp, write_vtu
 from ._read import READ_SUFFIXES, WRITE_SUFFIXES, orientation_matrix, read_volume, write_volume
 from ._regularize import regularized_gaps
 from ._summary import describe_volume, guess_modality, orientation_code
 from ._volume import IDENTIFYING_KEYS, MODALITIES, Volume
 from ._vtkarrays import (
+    field_data,
     field_json,
     image_from_volume,
     polydata_from_arrays,
@@ -26,11 +28,11 @@ from ._vtkarrays import (
 )
 
 __all__ = [
-    "IDENTIFYING_KEYS", "MODALITIES", "READ_SUFFIXES", "WRITE_SUFFIXES", "Volume",
-    "atomic_path", "describe_volume", "field_json", "guess_modality", "image_from_volume",
+    "IDENTIFYING_KEYS", "MODALITIES", "READ_SUFFIXES", "WRITE_SUFFIXES", "Volume", "atomic_path",
+    "describe_volume", "field_data", "field_json", "guess_modality", "image_from_volume",
     "orientation_code", "orientation_matrix", "polydata_from_arrays", "polydata_to_arrays",
-    "read_dicom_series", "read_volume", "read_vtp", "regularized_gaps", "set_field_json",
-    "volume_arrays", "write_bytes_atomic", "write_dicom_series", "write_pvd",
+    "read_dicom_series", "read_document", "read_volume", "read_vtp", "regularized_gaps",
+    "set_field_json", "volume_arrays", "write_bytes_atomic", "write_dicom_series", "write_pvd",
     "write_text_atomic", "write_volume", "write_vtp", "write_vtu", "run_algorithm",
 ]
 

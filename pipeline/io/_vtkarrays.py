@@ -97,6 +97,23 @@ def field_json(data_object, name: str) -> Any:
         return None
 
 
+def field_data(data_object) -> dict[str, Any]:
+    """Every named string array of the field data, JSON-decoded where it is JSON."""
+    out: dict[str, Any] = {}
+    fd = data_object.GetFieldData()
+    for i in range(fd.GetNumberOfArrays()):
+        arr = fd.GetAbstractArray(i)
+        name = arr.GetName() if arr is not None else None
+        if not name or arr.GetNumberOfValues() == 0:
+            continue
+        if arr.IsA("vtkStringArray"):
+            try:
+                out[name] = json.loads(arr.GetValue(0))
+            except (json.JSONDecodeError, TypeError):
+                out[name] = arr.GetValue(0)
+    return out
+
+
 def _json_default(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()

@@ -12,7 +12,7 @@
 Typical use::
 
     from pipeline import muscles as M
-    face = M.SkinSurface(points, triangles, uv)            # (N,3), (T,3), (N,2)
+    face = Surface(points, triangles, uv)   # pipeline.model.Surface: (N,3), (T,3), (N,2)
     bones = M.BoneSurfaces.from_arrays(bpts, btris, segment)
     placed = M.place_muscles(landmarks, face, bones)
     fibres = {n: M.make_fibres(m, face, bones.get(m.bone, n))
@@ -58,11 +58,10 @@ from ._placement import (
     tps_warp,
 )
 from ._preview import muscle_preview_arrays, write_muscle_preview
-from ._surface import SkinSurface
 
 __all__ = [
     "BONES", "MUSCLE_TYPES", "PLACEMENT_LANDMARKS", "BoneSurfaces", "Fibres", "Muscle",
-    "SkinSurface", "Template", "activation_area", "check_attachments", "check_landmarks",
+    "Template", "activation_area", "check_attachments", "check_landmarks",
     "closest_points", "fibre_weights", "landmarks_from_polydata", "load_muscle_file",
     "load_template", "make_fibres", "mirror_muscle", "MuscleField", "muscle_fields",
     "muscle_forces", "muscle_point_loads", "muscle_preview_arrays",

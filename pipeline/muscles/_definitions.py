@@ -29,16 +29,15 @@ key, default 0).
 
 from __future__ import annotations
 
-import json
 import os
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import FormatError, InputError, ReadError
+from ..errors import FormatError, InputError
+from ..io import read_document
 
 __all__ = ["Muscle", "MUSCLE_TYPES", "BONES", "load_muscle_file", "parse_muscles",
            "muscles_to_dict", "mirror_muscle", "read_definition_file"]
@@ -270,21 +269,15 @@ def parse_muscles(data: dict, *, source: str = "muscle definitions") -> dict[str
 
 
 def read_definition_file(path: str | os.PathLike) -> dict:
-    """Parse a TOML or JSON definition file (by extension) into a dict."""
-    path = Path(path)
-    if not path.is_file():
-        raise ReadError(f"cannot read {path}: no such file")
-    suffix = path.suffix.lower()
+    """Parse a TOML or JSON definition file (by extension) into a dict
+    (:func:`pipeline.io.read_document`)."""
     try:
-        if suffix == ".toml":
-            with open(path, "rb") as fh:
-                return tomllib.load(fh)
-        if suffix == ".json":
-            with open(path, encoding="utf-8") as fh:
-                return json.load(fh)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise FormatError(f"{path}: not valid {suffix[1:].upper()} ({exc})") from exc
-    raise FormatError(f"{path}: definition files must be .toml or .json, got {suffix!r}")
+        return read_document(path)
+    except FormatError as exc:
+        if "expected a" in str(exc):
+            raise FormatError(f"{path}: definition files must be .toml or .json, got "
+                              f"{Path(path).suffix.lower()!r}") from None
+        raise
 
 
 def load_muscle_file(path: str | os.PathLike) -> dict[str, Muscle]:

@@ -61,8 +61,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import GeometryError, InputError
+from ..model import Surface
 from ._definitions import Muscle
-from ._surface import SkinSurface
 
 __all__ = ["theta1", "theta2", "Fibres", "make_fibres", "fibre_weights", "muscle_forces",
            "muscle_set_forces", "activation_area", "sphincter_weights", "muscle_point_loads",
@@ -137,7 +137,7 @@ def _perp(d: np.ndarray, n: np.ndarray) -> np.ndarray:
     return _unit(p)
 
 
-def make_fibres(muscle: Muscle, face: SkinSurface | None = None, skull=None, *,
+def make_fibres(muscle: Muscle, face: Surface | None = None, skull=None, *,
                 origin_spread: float = 0.5, max_snap_mm: float = 10.0) -> Fibres:
     """Generate the fibres of a linear muscle around its central fibre (seed sec. 3.1).
 
@@ -145,16 +145,16 @@ def make_fibres(muscle: Muscle, face: SkinSurface | None = None, skull=None, *,
     e at the insertion, and each fibre's half-width is width/4, so the fibres
     cover an activation area of full width ``width``; the origins are spread
     over ``origin_spread`` of that. With a face, insertions are snapped to the
-    skin; with a skull (a :class:`SkinSurface`-like object with ``closest``, or
+    skin; with a skull (a :class:`Surface`-like object with ``closest``, or
     None) origins are snapped to the bone.
 
     Parameters
     ----------
     muscle : Muscle
         A linear muscle.
-    face : SkinSurface, optional
+    face : Surface, optional
         Skin; gives n_A and the insertion snap.
-    skull : SkinSurface, optional
+    skull : Surface, optional
         Bone surface of the origin; gives n_U and the origin snap.
     origin_spread : float
         Width of the origin fan relative to the insertion's (0..1].
@@ -287,7 +287,7 @@ def _tangential(u: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return _unit(t)
 
 
-def muscle_forces(muscle: Muscle, surface: SkinSurface, *, fibres: Fibres | None = None,
+def muscle_forces(muscle: Muscle, surface: Surface, *, fibres: Fibres | None = None,
                   skull=None, tangential: bool = True, activation: float = 1.0,
                   return_weights: bool = False):
     """Nodal force vectors of one muscle on the skin (seed eq. 9, 10).
@@ -295,12 +295,12 @@ def muscle_forces(muscle: Muscle, surface: SkinSurface, *, fibres: Fibres | None
     Parameters
     ----------
     muscle : Muscle
-    surface : SkinSurface
+    surface : Surface
         The nodes the forces act on (normally the FEM mesh vertices).
     fibres : Fibres, optional
         Precomputed fibres (linear muscles); generated with ``surface`` and
         ``skull`` if omitted.
-    skull : SkinSurface, optional
+    skull : Surface, optional
         Bone surface for the origin snap when fibres are generated.
     tangential : bool
         Project the pull onto the skin's tangent planes (the muscle slides
@@ -370,7 +370,7 @@ def muscle_forces(muscle: Muscle, surface: SkinSurface, *, fibres: Fibres | None
     return forces
 
 
-def muscle_point_loads(muscle: Muscle, surface: SkinSurface, **kw):
+def muscle_point_loads(muscle: Muscle, surface: Surface, **kw):
     """A muscle's forces as FEM point loads: (u, v) of the loaded nodes and their forces.
 
     Parameters
@@ -392,12 +392,12 @@ def muscle_point_loads(muscle: Muscle, surface: SkinSurface, **kw):
     return surface.uv[nz], f[nz]
 
 
-def activation_area(muscle: Muscle, surface: SkinSurface, **kw) -> np.ndarray:
+def activation_area(muscle: Muscle, surface: Surface, **kw) -> np.ndarray:
     """The activation area (N,) in [0, 1] of a muscle (sum of its fibres' weights)."""
     return muscle_forces(muscle, surface, return_weights=True, **kw)[1]
 
 
-def muscle_set_forces(muscles, activations: dict[str, float], surface: SkinSurface, *,
+def muscle_set_forces(muscles, activations: dict[str, float], surface: Surface, *,
                       fibres: dict | None = None, skull=None, tangential: bool = True):
     """Sum of nodal forces of several muscles at given activations, (N, 3) N."""
     out = np.zeros_like(surface.points)
@@ -431,7 +431,7 @@ class MuscleField:
     area: np.ndarray
 
 
-def muscle_fields(muscles: dict, surface: SkinSurface, *, skull=None,
+def muscle_fields(muscles: dict, surface: Surface, *, skull=None,
                   fibres: dict | None = None, tangential: bool = True) -> dict[str, MuscleField]:
     """Fibres, forces and activation areas of every muscle, computed once.
 
@@ -441,7 +441,7 @@ def muscle_fields(muscles: dict, surface: SkinSurface, *, skull=None,
     Parameters
     ----------
     muscles : dict name -> Muscle
-    surface : SkinSurface
+    surface : Surface
     skull : BoneSurfaces, optional
         Origins of generated fibres are snapped to the muscle's bone
         (``skull.get(muscle.bone, name)``).

@@ -17,9 +17,9 @@ from importlib import resources
 import numpy as np
 
 from ..errors import GeometryError, InputError
+from ..model import Surface
 from ._definitions import Muscle, parse_muscles, read_definition_file
 from ._landmark_files import check_landmarks
-from ._surface import SkinSurface
 
 __all__ = ["PLACEMENT_LANDMARKS", "Template", "load_template", "tps_warp", "place_muscles",
            "BoneSurfaces", "check_attachments"]
@@ -98,7 +98,7 @@ def tps_warp(source_points, target_points, *, smoothing: float = 0.0):
 
 @dataclass(frozen=True)
 class BoneSurfaces:
-    """The bone surfaces muscles originate on: ``{"skull": SkinSurface, "mandible": ...}``."""
+    """The bone surfaces muscles originate on: ``{"skull": Surface, "mandible": ...}``."""
 
     surfaces: dict
 
@@ -112,7 +112,7 @@ class BoneSurfaces:
         p = np.asarray(points, dtype=np.float64)
         t = np.asarray(triangles, dtype=np.int64)
         if segment is None:
-            s = SkinSurface(p, t)
+            s = Surface(p, t)
             return cls({"skull": s, "mandible": s})
         seg = np.asarray(segment).astype(np.int64).reshape(-1)
         if len(seg) != len(p):
@@ -124,7 +124,7 @@ class BoneSurfaces:
                 used = np.unique(t[keep])
                 remap = -np.ones(len(p), np.int64)
                 remap[used] = np.arange(len(used))
-                out[name] = SkinSurface(p[used], remap[t[keep]])
+                out[name] = Surface(p[used], remap[t[keep]])
         if "skull" not in out:
             raise InputError("bone mesh has no triangle with segment 0 (skull)")
         if "mandible" not in out:
@@ -140,14 +140,14 @@ class BoneSurfaces:
         a = polydata_to_arrays(poly)
         return cls.from_arrays(a["points"], a["triangles"], a["point_data"].get("segment"))
 
-    def get(self, bone: str, muscle: str) -> SkinSurface:
+    def get(self, bone: str, muscle: str) -> Surface:
         if bone not in self.surfaces:
             raise InputError(f"muscle {muscle}: originates on the {bone}, which the bone "
                              f"surface does not contain (has {sorted(self.surfaces)})")
         return self.surfaces[bone]
 
 
-def _place_sphincter(m: Muscle, warp, face: SkinSurface | None, max_snap: float) -> Muscle:
+def _place_sphincter(m: Muscle, warp, face: Surface | None, max_snap: float) -> Muscle:
     c = m.centre
     e1, e2 = m.axes
     a, b = m.semi_axes
@@ -194,7 +194,7 @@ def _place_one(name: str, m: Muscle, warp, face, bones, max_snap_mm: float) -> M
     return m.with_points(origin=o, insertion=i)
 
 
-def place_muscles(landmarks, face: SkinSurface | None = None, bones: BoneSurfaces | None = None,
+def place_muscles(landmarks, face: Surface | None = None, bones: BoneSurfaces | None = None,
                   *, template: Template | None = None, max_snap_mm: float = 25.0,
                   on_missing: str = "error", warn: list | None = None) -> dict[str, Muscle]:
     """Place the template muscles on a subject.
@@ -205,7 +205,7 @@ def place_muscles(landmarks, face: SkinSurface | None = None, bones: BoneSurface
         The subject's soft-tissue landmarks (LPS mm): automatic ones from
         acquisition or :func:`read_landmarks`. Must contain
         :data:`PLACEMENT_LANDMARKS`; every other template landmark given is used too.
-    face : SkinSurface, optional
+    face : Surface, optional
         The subject's skin; insertions are snapped to it.
     bones : BoneSurfaces, optional
         The subject's bones; origins are snapped to the muscle's bone.
@@ -261,7 +261,7 @@ def place_muscles(landmarks, face: SkinSurface | None = None, bones: BoneSurface
     return out
 
 
-def check_attachments(muscles: dict[str, Muscle], face: SkinSurface, bones: BoneSurfaces, *,
+def check_attachments(muscles: dict[str, Muscle], face: Surface, bones: BoneSurfaces, *,
                       tol_mm: float = 2.0, centre_tol_mm: float = 15.0) -> None:
     """Check that every origin lies on its bone and every insertion on the face.
 

@@ -6,9 +6,9 @@ import os
 
 import numpy as np
 
+from ..model import Surface
 from ._definitions import Muscle
 from ._model import Fibres, MuscleField, make_fibres, muscle_forces
-from ._surface import SkinSurface
 
 __all__ = ["muscle_preview_arrays", "write_muscle_preview"]
 
@@ -26,7 +26,7 @@ def _ring(m: Muscle, n: int = 48) -> np.ndarray:
         + np.sin(th)[:, None] * m.semi_axes[1] * m.axes[1]
 
 
-def muscle_preview_arrays(muscles: dict[str, Muscle], surface: SkinSurface, *,
+def muscle_preview_arrays(muscles: dict[str, Muscle], surface: Surface, *,
                           activations: dict[str, float] | None = None, skull=None,
                           fibres: dict[str, Fibres] | None = None,
                           tangential: bool = True,
@@ -36,7 +36,7 @@ def muscle_preview_arrays(muscles: dict[str, Muscle], surface: SkinSurface, *,
     Parameters
     ----------
     muscles : dict name -> Muscle
-    surface : SkinSurface
+    surface : Surface
     activations : dict name -> float, optional
         Contractions (default 1 for every muscle).
     skull : BoneSurfaces, optional
@@ -102,13 +102,13 @@ def muscle_preview_arrays(muscles: dict[str, Muscle], surface: SkinSurface, *,
     pd = {"force": pad(force), "activation": pad(area)}
     pd.update({k: pad(v) for k, v in per.items()})
     pd["muscle_id"] = np.concatenate([np.full(n, -1), *ids]).astype(np.int32)
-    return {"points": pts, "triangles": surface.triangles,
+    return {"points": pts, "triangles": surface.surface_triangles,
             "lines": np.concatenate(lines) if lines else None,
             "point_data": pd, "field_data": {"muscles": names}}
 
 
 def write_muscle_preview(path: str | os.PathLike, muscles: dict[str, Muscle],
-                         surface: SkinSurface, **kw):
+                         surface: Surface, **kw):
     """Write :func:`muscle_preview_arrays` as a ``.vtp`` (ParaView: Glyph on ``force``,
     colour by ``activation``)."""
     from ..io import write_vtp

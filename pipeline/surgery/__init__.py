@@ -17,17 +17,16 @@ superior; advancement = -y); stiffness N/mm, forces N.
 
 Typical use::
 
-    from pipeline import surgery as S
+    from pipeline import model, surgery as S
 
-    plan = S.load_plan("mandibular_advancement_5mm")
-    face = S.FaceModel(points, uv, triangles, landmarks)
-    tissue = S.SoftTissue.from_tissue_model(tissue_model)
-    res = S.simulate_surgery(face, skull_pts, skull_tris, skull_segment, tissue, plan,
-                             condylar_axis={"left": ..., "right": ...})
+    head = model.read_model("MODEL")                      # a model folder
+    res = S.simulate_model(head, "mandibular_advancement_5mm")
     res.face_post, res.displacement, res.landmarks, res.ratios, res.warnings
-    S.write_surgery_outputs(res, out_dir, face_uv=uv, face_triangles=triangles)
 
-On a model folder: :func:`run_surgery` (``facefem surgery MODEL PLAN -o OUT``).
+or on arrays: ``S.simulate_surgery(face, skull_pts, skull_tris, skull_segment, tissue,
+plan, condylar_axis=...)`` with a :class:`pipeline.model.Surface` face and a
+:class:`pipeline.model.SoftTissue`. Writing a model folder's outputs:
+:func:`run_surgery` (``facefem surgery MODEL PLAN -o OUT``).
 The jaw part of AUs 25-27: :func:`jaw_rotation_anchor_displacements`.
 """
 
@@ -45,7 +44,7 @@ from ._plan import (
     realise_plan,
 )
 from ._rigid import RigidTransform, check_rigid, rotation_about_axis
-from ._run import load_model, run_surgery
+from ._run import read_surgery_model, run_surgery, simulate_model
 from ._segments import (
     BASE_SEGMENTS,
     BONY_LANDMARKS,
@@ -60,9 +59,6 @@ from ._segments import (
 )
 from ._simulate import (
     RATIO_PAIRS,
-    FaceModel,
-    FaceSolver,
-    SoftTissue,
     SurgeryResult,
     expression_displacement,
     jaw_rotation,
@@ -74,13 +70,13 @@ from ._simulate import (
 )
 
 __all__ = [
-    "BASE_SEGMENTS", "BONY_LANDMARKS", "Cut", "DEMO_PLANS", "FaceModel", "FaceSolver", "HalfSpace",
-    "LIMITS", "Move", "PLAN_PRESETS", "RATIO_PAIRS", "RealisedPlan", "RigidTransform",
-    "SMILE_MUSCLES", "SkullSegments", "SoftTissue", "SurgeryPlan", "SurgeryResult", "check_rigid",
-    "cut_skull", "expression_displacement", "hinge_transform", "jaw_rotation",
-    "jaw_rotation_anchor_displacements", "landmark_table_csv", "load_cut_presets", "load_model",
-    "load_plan", "move_muscles", "parse_plan", "preset_cuts", "realise_plan", "reference_points",
-    "rotation_about_axis", "run_surgery", "run_surgery_demo", "segment_collisions",
-    "segment_labels", "simulate_surgery", "spring_displacements", "write_profile_png",
-    "write_surgery_outputs",
+    "BASE_SEGMENTS", "BONY_LANDMARKS", "Cut", "DEMO_PLANS", "HalfSpace", "LIMITS", "Move",
+    "PLAN_PRESETS", "RATIO_PAIRS", "RealisedPlan", "RigidTransform", "SMILE_MUSCLES",
+    "SkullSegments", "SurgeryPlan", "SurgeryResult", "check_rigid", "cut_skull",
+    "expression_displacement", "hinge_transform", "jaw_rotation",
+    "jaw_rotation_anchor_displacements", "landmark_table_csv", "load_cut_presets", "load_plan",
+    "move_muscles", "parse_plan", "preset_cuts", "read_surgery_model", "realise_plan",
+    "reference_points", "rotation_about_axis", "run_surgery", "run_surgery_demo",
+    "segment_collisions", "segment_labels", "simulate_model", "simulate_surgery",
+    "spring_displacements", "write_profile_png", "write_surgery_outputs",
 ]

@@ -42,6 +42,8 @@ def run_surgery_demo(model_dir: str | os.PathLike, out_dir: str | os.PathLike, *
         Placed muscles (default: ``muscles.json`` of the model folder, if any).
     """
     from ..io import write_vtp
+    from ..model import model_files
+    from ..muscles import load_muscle_file
     from ._simulate import expression_displacement
 
     out = Path(out_dir)
@@ -54,9 +56,8 @@ def run_surgery_demo(model_dir: str | os.PathLike, out_dir: str | os.PathLike, *
                  "ratios": res.ratios, "paths": {k: str(v) for k, v in run["paths"].items()}}
         mus = muscles
         if mus is None:
-            from ._run import _muscles
-
-            mus = _muscles(Path(model_dir))
+            path = model_files(model_dir)["muscles"]
+            mus = load_muscle_file(path) if path is not None else None
         if mus is not None:
             from ._simulate import move_muscles
 

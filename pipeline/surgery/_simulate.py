@@ -57,11 +57,12 @@ import numpy as np
 
 from .. import geometry
 from ..errors import GeometryError, InputError
+from ..model import FaceSolver, SoftTissue, Surface
 from ._plan import LIMITS, RealisedPlan, SurgeryPlan, hinge_transform, realise_plan
 from ._rigid import RigidTransform
 from ._segments import BASE_SEGMENTS, SkullSegments
 
-__all__ = ["FaceModel", "SoftTissue", "SurgeryResult", "FaceSolver", "simulate_surgery",
+__all__ = ["SurgeryResult", "simulate_surgery",
            "spring_displacements", "jaw_rotation_anchor_displacements", "segment_collisions",
            "winding_number",
            "move_muscles", "vertex_normals", "RATIO_PAIRS"]
@@ -87,147 +88,6 @@ def _outward(points, triangles, centre) -> np.ndarray:
     return n
 
 
-@dataclass
-class FaceModel:
-    """The face surface.
-
-    Attributes
-    ----------
-    points : (N, 3) ndarray
-        LPS mm.
-    uv : (N, 2) ndarray
-        Surface parameters, mm (a valid planar triangulation with ``triangles``).
-    triangles : (T, 3) ndarray of int
-    landmarks : dict name -> (3,) ndarray
-        Soft-tissue landmarks (pogonion, subnasale, ...), on or near the surface.
-    """
-
-    points: np.ndarray
-    uv: np.ndarray
-    triangles: np.ndarray
-    landmarks: dict = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        p = np.asarray(self.points, np.float64)
-        uv = np.asarray(self.uv, np.float64)
-        t = np.asarray(self.triangles)
-        if p.ndim != 2 or p.shape[1] != 3 or not np.all(np.isfinite(p)):
-            raise InputError(f"face points must be a finite (N, 3) array, got shape {p.shape}")
-        if uv.shape != (len(p), 2):
-            raise InputError(f"face uv must have shape ({len(p)}, 2), got {uv.shape}")
-        if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
-            raise InputError(f"face triangles must be an integer (T, 3) array, got {t.shape}")
-        self.points, self.uv, self.triangles = p, uv, t.astype(np.int64)
-        self.landmarks = {str(k): np.asarray(v, float).reshape(3)
-                          for k, v in (self.landmarks or {}).items()}
-
-
-@dataclass
-class SoftTissue:
-    """The springs and surface tensors the FEM needs (a subset of ``tissue.TissueModel``).
-
-    Attributes
-    ----------
-    anchor : (S, 3) ndarray
-        Bone end of each spring, LPS mm.
-    point : (S, 3) ndarray
-        Skin end (the face node), LPS mm.
-    point_uv : (S, 2) ndarray
-        Skin end in (u, v), mm.
-    k : (S,) ndarray
-        Stiffness, N/mm.
-    segment : (S,) ndarray of int
-        Base segment of the anchor (0 skull, 1 mandible).
-    alpha, beta : float or (T,) ndarray
-        Membrane (N/mm) and plate (N mm) stiffness.
-    boundary : (N,) bool ndarray
-        Rigid face nodes (essential BC: held fixed to the cranium).
-    node : (S,) ndarray of int, optional
-        Face node of each spring (for the force output).
-    """
-
-    anchor: np.ndarray
-    point: np.ndarray
-    point_uv: np.ndarray
-    k: np.ndarray
-    segment: np.ndarray
-    alpha: Any = 0.0
-    beta: Any = 0.0
-    boundary: np.ndarray | None = None
-    node: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        a = np.asarray(self.anchor, float)
-        s = len(a)
-        if a.shape != (s, 3) or not np.all(np.isfinite(a)):
-            raise InputError(f"anchor must be a finite (S, 3) array, got {a.shape}")
-        for name, shape in (("point", (s, 3)), ("point_uv", (s, 2)), ("k", (s,)),
-                            ("segment", (s,))):
-            v = np.asarray(getattr(self, name))
-            if v.shape != shape:
-                raise InputError(f"{name} must have shape {shape}, got {v.shape}")
-        self.anchor = a
-        self.point = np.asarray(self.point, float)
-        self.point_uv = np.asarray(self.point_uv, float)
-        self.k = np.asarray(self.k, float)
-        self.segment = np.asarray(self.segment).astype(np.int64)
-        if self.node is not None:
-            self.node = np.asarray(self.node).astype(np.int64)
-
-    @classmethod
-    def from_tissue_model(cls, model) -> SoftTissue:
-        """From a :class:`pipeline.tissue.TissueModel`."""
-        return cls(anchor=model.anchor, point=model.point, point_uv=model.point_uv, k=model.k,
-                   segment=model.segment, alpha=model.alpha, beta=model.beta,
-                   boundary=model.boundary, node=model.node)
-
-
-class FaceSolver:
-    """The factored FEM system of a face with its springs (factor once, many moves).
-
-    Parameters
-    ----------
-    face : FaceModel
-    tissue : SoftTissue
-    use_boundary : bool
-        Clamp ``tissue.boundary`` (value and gradient); without any boundary
-        node the springs alone hold the face.
-    """
-
-    def __init__(self, face: FaceModel, tissue: SoftTissue, *, use_boundary: bool = True):
-        from .. import fem
-
-        self.face, self.tissue = face, tissue
-        self.mesh = fem.TriMesh(face.uv, face.triangles)
-        self.basis = fem.HCTBasis(self.mesh)
-        self.system = fem.assemble(self.basis, alpha=tissue.alpha, beta=tissue.beta,
-                                   springs=fem.Springs(tissue.point_uv, tissue.k))
-        mask = np.zeros(len(face.points), bool)
-        if use_boundary and tissue.boundary is not None:
-            mask = np.asarray(tissue.boundary, bool).reshape(-1)
-            if mask.shape != (len(face.points),):
-                raise InputError(f"boundary must have shape ({len(face.points)},), got "
-                                 f"{mask.shape}")
-        self.boundary = mask
-        fixed = fem.essential_dofs(self.basis, mask) if mask.any() else np.zeros(0, np.int64)
-        self.factor = fem.factorize(self.system, essential=fixed)
-
-    def solve(self, d: np.ndarray) -> np.ndarray:
-        """DOF vectors (ndof, 3) for anchor target displacements d (S, 3), mm."""
-        from .. import fem
-
-        return self.factor.solve(fem.spring_rhs(self.system, d))
-
-    def vertex_values(self, coeffs: np.ndarray) -> np.ndarray:
-        """(N, 3) displacement at the mesh vertices (the value DOFs)."""
-        return np.asarray(coeffs)[: self.mesh.n_vertices]
-
-    def evaluate(self, coeffs: np.ndarray, uv) -> np.ndarray:
-        from .. import fem
-
-        return fem.evaluate(self.basis, coeffs, np.asarray(uv, float).reshape(-1, 2))
-
-
 def spring_displacements(tissue: SoftTissue, spring_segment: np.ndarray,
                          transforms: list[RigidTransform], *, target: str = "node",
                          reference: RigidTransform | None = None) -> np.ndarray:
@@ -235,7 +95,7 @@ def spring_displacements(tissue: SoftTissue, spring_segment: np.ndarray,
 
     Parameters
     ----------
-    tissue : SoftTissue
+    tissue : pipeline.model.SoftTissue
     spring_segment : (S,) array of int
         Segment id of each spring's anchor (index into ``transforms``).
     transforms : list of RigidTransform
@@ -675,7 +535,7 @@ def _ratio_rows(rows_by_name: Mapping[str, dict]) -> tuple[list[dict], list[str]
     return out, notes
 
 
-def simulate_surgery(face: FaceModel, skull_points, skull_triangles, skull_segment,
+def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment,
                      tissue: SoftTissue, plan: SurgeryPlan | RealisedPlan, *,
                      condylar_axis: Mapping[str, Any] | None = None,
                      muscles: Mapping[str, Any] | None = None,
@@ -686,12 +546,13 @@ def simulate_surgery(face: FaceModel, skull_points, skull_triangles, skull_segme
 
     Parameters
     ----------
-    face : FaceModel
+    face : pipeline.model.Surface
+        The face, with (u, v) and landmarks.
     skull_points : (P, 3) array_like
     skull_triangles : (T, 3) array_like of int
     skull_segment : (P,) array_like of int or None
         Base segment (0 skull, 1 mandible).
-    tissue : SoftTissue
+    tissue : pipeline.model.SoftTissue
     plan : SurgeryPlan or RealisedPlan
     condylar_axis : mapping with "left", "right", optional
         Hinge axis (presets and hinge moves need it).
@@ -804,7 +665,7 @@ def simulate_surgery(face: FaceModel, skull_points, skull_triangles, skull_segme
                          face_triangles=face.triangles)
 
 
-def jaw_rotation(face: FaceModel, skull_points, skull_triangles, skull_segment,
+def jaw_rotation(face: Surface, skull_points, skull_triangles, skull_segment,
                  tissue: SoftTissue, condylar_axis: Mapping[str, Any], angle_deg: float,
                  **kwargs) -> SurgeryResult:
     """The seed paper's jaw rotation (sec. 6, figs. 10-11): the mandible about the condyles.
@@ -842,14 +703,13 @@ def expression_displacement(solver: FaceSolver, face_points, muscles: Mapping[st
     muscles : mapping name -> Muscle
     activations : mapping muscle name -> contraction (0..1)
     """
-    from .. import fem
-    from ..muscles import SkinSurface, muscle_forces
+    from ..muscles import muscle_forces
 
     pts = np.asarray(face_points, float)
     if pts.shape != solver.face.points.shape:
         raise InputError(f"face_points must have shape {solver.face.points.shape}, got "
                          f"{pts.shape}")
-    surf = SkinSurface(pts, solver.face.triangles, solver.face.uv)
+    surf = Surface(pts, solver.face.triangles, solver.face.uv)
     f = np.zeros_like(pts)
     for name, w in activations.items():
         if name not in muscles:
@@ -857,8 +717,7 @@ def expression_displacement(solver: FaceSolver, face_points, muscles: Mapping[st
 
             raise InputError(f"unknown muscle {name!r}{suggest(name, list(muscles))}")
         f += float(w) * muscle_forces(muscles[name], surf)
-    c = solver.factor.solve(fem.point_load_vector(solver.basis, solver.face.uv, f))
-    return solver.vertex_values(c)
+    return solver.vertex_values(solver.solve_forces(f))
 
 
 __all__ += ["expression_displacement"]

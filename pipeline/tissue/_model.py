@@ -47,6 +47,7 @@ import numpy as np
 
 from ..errors import GeometryError, InputError
 from ..io import Volume
+from ..model import SoftTissue
 from ._maps import (
     MAP_NAMES,
     UVCanvas,
@@ -83,9 +84,13 @@ FLAG_TEMPLATE = 8  # stiffness from template thicknesses (no label volume)
 _MAX_INDICATOR_BYTES = 512 * 2**20
 
 
-@dataclasses.dataclass
-class TissueModel:
-    """Springs, surface tensors and the rigid map of a face.
+@dataclasses.dataclass(kw_only=True)
+class TissueModel(SoftTissue):
+    """Springs, surface tensors and the rigid map of a face, as the tissue stage built them.
+
+    A :class:`pipeline.model.SoftTissue` (``node``, ``point``, ``anchor``,
+    ``point_uv``, ``segment``, ``k``, ``alpha``, ``beta``, ``boundary``: what the
+    FEM and the model folder need) with how each spring was made.
 
     Spring arrays have one row per spring (S); vertex arrays one per face node
     (N); element arrays one per face triangle (T).
@@ -135,21 +140,12 @@ class TissueModel:
     parameters : dict
     """
 
-    node: np.ndarray
     kind: np.ndarray
-    point: np.ndarray
-    anchor: np.ndarray
-    point_uv: np.ndarray
-    segment: np.ndarray
     rest_length: np.ndarray
-    k: np.ndarray
     area: np.ndarray
     composition: np.ndarray
     flags: np.ndarray
     projection: np.ndarray
-    alpha: np.ndarray
-    beta: np.ndarray
-    boundary: np.ndarray
     node_area: np.ndarray
     counts: dict[str, int]
     classes: tuple[str, ...]
@@ -181,12 +177,6 @@ class TissueModel:
         out = np.full(self.n_nodes, fill, dtype=float)
         out[idx >= 0] = np.asarray(values, float)[idx[idx >= 0]]
         return out
-
-    def fem_springs(self):
-        """The springs as :class:`pipeline.fem.Springs` (attachment (u, v), k)."""
-        from .. import fem
-
-        return fem.Springs(self.point_uv, self.k)
 
     def anchor_displacements(self, segment_displacement: Mapping[int, Any]) -> np.ndarray:
         """(S, 3) anchor displacements d_s from a displacement function per bone segment.

@@ -10,7 +10,6 @@ A surface can be given as a ``vtkPolyData``, as the dict of
 from __future__ import annotations
 
 import dataclasses
-import json
 from typing import Any
 
 import numpy as np
@@ -52,22 +51,6 @@ class Surface:
         return uv
 
 
-def _field_data_of(poly: Any) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    fd = poly.GetFieldData()
-    for i in range(fd.GetNumberOfArrays()):
-        arr = fd.GetAbstractArray(i)
-        name = arr.GetName() if arr is not None else None
-        if not name or arr.GetNumberOfValues() == 0:
-            continue
-        if arr.IsA("vtkStringArray"):
-            try:
-                out[name] = json.loads(arr.GetValue(0))
-            except (json.JSONDecodeError, TypeError):
-                out[name] = arr.GetValue(0)
-    return out
-
-
 def as_surface(obj: Any, name: str) -> Surface:
     """Normalise a surface input (see module docstring); ``name`` is used in messages.
 
@@ -79,13 +62,13 @@ def as_surface(obj: Any, name: str) -> Surface:
     if isinstance(obj, Surface):
         return obj
     if hasattr(obj, "GetPoints"):
-        from ..io import polydata_to_arrays
+        from ..io import field_data, polydata_to_arrays
 
         d = polydata_to_arrays(obj)
         n_verts = obj.GetNumberOfVerts() + obj.GetNumberOfLines()
         cd = {k: np.asarray(v)[n_verts:] for k, v in d["cell_data"].items()
               if len(v) == n_verts + len(d["triangles"])}
-        surf = Surface(d["points"], d["triangles"], dict(d["point_data"]), _field_data_of(obj), cd)
+        surf = Surface(d["points"], d["triangles"], dict(d["point_data"]), field_data(obj), cd)
     elif isinstance(obj, dict) and "points" in obj:
         tris = obj.get("triangles", np.zeros((0, 3)))
         surf = Surface(np.asarray(obj["points"]), np.asarray(tris),

@@ -21,19 +21,22 @@ def phantom_fem():
     from pipeline import facs as F
     from pipeline import fem
     from pipeline import muscles as M
+    from pipeline.model import FaceSolver, SoftTissue, Surface
     from sample_volumes import _truth as T
 
     fp, ft, uv, bp, bt, seg, model = phantom_surfaces()
-    face = M.SkinSurface(fp, ft, uv)
+    face = Surface(fp, ft, uv)
     bones = M.BoneSurfaces.from_arrays(bp, bt, seg)
     landmarks = T.landmarks(model)
     placed = M.place_muscles(landmarks, face, bones)
-    mesh = fem.TriMesh(uv, ft)
-    basis = fem.HCTBasis(mesh)
     k = 0.02 * face.areas / face.areas.mean()
-    system = fem.assemble(basis, alpha=0.05, beta=0.5, springs=fem.Springs(uv, k))
-    solver = fem.factorize(system, essential=fem.essential_dofs(basis, mesh.boundary_vertices()))
     anchors = fp - 8.0 * face.normals
+    tissue = SoftTissue(anchor=anchors, point=fp, point_uv=uv, k=k,
+                        segment=np.zeros(len(fp), int), alpha=0.05, beta=0.5,
+                        boundary=fem.TriMesh(uv, ft).boundary_vertices(),
+                        node=np.arange(len(fp)))
+    face_solver = FaceSolver(face, tissue)
+    basis, system, solver = face_solver.basis, face_solver.system, face_solver.factor
     mand = bones.surfaces["mandible"]
     _, d_m, _, _ = mand.closest(anchors)
     _, d_s, _, _ = bones.surfaces["skull"].closest(anchors)
@@ -41,7 +44,8 @@ def phantom_fem():
     cond = T.condylar_axis(model)
     jaw = F.JawModel(anchors, on_mandible, np.array(cond["left"]), np.array(cond["direction"]))
     return {"face": face, "bones": bones, "landmarks": landmarks, "muscles": placed,
-            "basis": basis, "system": system, "solver": solver, "jaw": jaw, "model": model}
+            "basis": basis, "system": system, "solver": solver, "face_solver": face_solver,
+            "jaw": jaw, "model": model}
 
 
 @pytest.fixture(scope="session")

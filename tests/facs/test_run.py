@@ -16,8 +16,9 @@ pytestmark = pytest.mark.slow
 def model_dir(tmp_path_factory, phantom_fem):
     p = phantom_fem
     d = tmp_path_factory.mktemp("model")
-    lib = F.run_au_library(d, p["face"], p["bones"], p["basis"], p["system"], p["solver"],
-                           landmarks=p["landmarks"], jaw=p["jaw"])
+    lib, placed, fields = F.au_library_for(p["face_solver"], p["face"], p["bones"],
+                                           landmarks=p["landmarks"], jaw=p["jaw"])
+    F.write_au_outputs(d, lib, placed, p["face"], p["bones"], fields)
     return d, lib
 
 

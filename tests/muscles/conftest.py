@@ -14,14 +14,15 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 @pytest.fixture(scope="session")
 def phantom():
-    """dict: face (SkinSurface), bones (BoneSurfaces), landmarks, truth, model."""
+    """dict: face (pipeline.model.Surface), bones (BoneSurfaces), landmarks, truth, model."""
     from phantom_surfaces import phantom_surfaces
 
     from pipeline import muscles as M
+    from pipeline.model import Surface
     from sample_volumes import _truth as T
 
     fp, ft, uv, bp, bt, seg, model = phantom_surfaces()
-    face = M.SkinSurface(fp, ft, uv)
+    face = Surface(fp, ft, uv)
     bones = M.BoneSurfaces.from_arrays(bp, bt, seg)
     return {"face": face, "bones": bones, "landmarks": T.landmarks(model),
             "truth": T.muscles(model), "model": model}

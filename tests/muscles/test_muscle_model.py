@@ -5,6 +5,7 @@ import pytest
 
 from pipeline import muscles as M
 from pipeline.errors import GeometryError, InputError
+from pipeline.model import Surface
 
 
 def plane(n=61, size=60.0):
@@ -16,7 +17,7 @@ def plane(n=61, size=60.0):
     a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
     c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
     tris = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
-    return M.SkinSurface(pts, tris, pts[:, :2])
+    return Surface(pts, tris, pts[:, :2])
 
 
 def linear(**kw):

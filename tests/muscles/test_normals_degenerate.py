@@ -26,7 +26,7 @@ def test_a_mesh_of_only_degenerate_triangles_is_still_an_error():
 
 
 def test_a_collapsed_patch_of_bone_gives_no_closest_point():
-    from pipeline.muscles import SkinSurface
+    from pipeline.model import Surface
 
     # a flat square and, 5 mm away, a patch of three coincident vertices (marching cubes
     # collapses a pinched voxel configuration so): placement queries must still work and
@@ -34,7 +34,7 @@ def test_a_collapsed_patch_of_bone_gives_no_closest_point():
     p = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0],
                   [5, 5, 5], [5, 5, 5], [5, 5, 5]], float)
     t = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]])
-    s = SkinSurface(p, t)
+    s = Surface(p, t)
     cp, d, n, _ = s.closest(np.array([[5.0, 5.0, 4.0]]))
     np.testing.assert_allclose(cp[0], [5, 5, 0])
     assert d[0] == pytest.approx(4.0)

@@ -7,6 +7,7 @@ import pytest
 
 from pipeline import muscles as M
 from pipeline.errors import GeometryError, InputError
+from pipeline.model import Surface
 
 
 def test_tps_interpolates_landmarks_and_reproduces_affine_maps():
@@ -149,7 +150,7 @@ def test_muscles_beyond_the_scan_error_or_drop(phantom):
     used = np.unique(skull.triangles[keep])
     remap = -np.ones(skull.n_points, int)
     remap[used] = np.arange(len(used))
-    low = M.SkinSurface(skull.points[used], remap[skull.triangles[keep]])
+    low = Surface(skull.points[used], remap[skull.triangles[keep]])
     bones = M.BoneSurfaces({"skull": low, "mandible": phantom["bones"].surfaces["mandible"]})
     with pytest.raises(GeometryError,
                        match="frontalis_medial_l: its warped origin lies .* from the skull"):
@@ -167,7 +168,7 @@ def _cut_surface(surf, keep_tri):
     used = np.unique(surf.triangles[keep_tri])
     remap = -np.ones(surf.n_points, int)
     remap[used] = np.arange(len(used))
-    return M.SkinSurface(surf.points[used], remap[surf.triangles[keep_tri]])
+    return Surface(surf.points[used], remap[surf.triangles[keep_tri]])
 
 
 def test_a_muscle_the_scan_covers_must_be_placed(phantom):

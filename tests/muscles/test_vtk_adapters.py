@@ -9,6 +9,7 @@ from pipeline.algorithms._vtk import run_algorithm
 from pipeline.algorithms.muscles import ExpressionSource, MusclePreviewFilter
 from pipeline.errors import InputError
 from pipeline.io import polydata_from_arrays, polydata_to_arrays
+from pipeline.model import Surface
 
 
 def plane_face(n=31, size=60.0):
@@ -40,7 +41,7 @@ fibres = 5
     alg.SetInputDataObject(0, poly)
     alg.SetMuscleFile(str(mfile))
     out = polydata_to_arrays(run_algorithm(alg))
-    face = M.SkinSurface(pts, tris, pts[:, [0, 2]])
+    face = Surface(pts, tris, pts[:, [0, 2]])
     want = M.muscle_forces(M.load_muscle_file(mfile)["zyg_l"], face)
     np.testing.assert_allclose(out["point_data"]["force"][: len(pts)], want, atol=1e-12)
     alg.SetActivations("nope_l=1")

@@ -81,16 +81,16 @@ class Head:
     def __init__(self):
         from scipy.spatial import cKDTree
 
-        from pipeline import surgery as S
+        from pipeline.model import SoftTissue, Surface
 
         self.skull_points, self.skull_tris, self.skull_seg = make_skull()
         pts, uv, tris, lm = make_face()
-        self.face = S.FaceModel(pts, uv, tris, lm)
+        self.face = Surface(pts, tris, uv, landmarks=lm)
         # springs: node -> nearest bone vertex, but only bone behind the node
         tree = cKDTree(self.skull_points)
         _, idx = tree.query(pts)
         anchor = self.skull_points[idx]
-        self.tissue = S.SoftTissue(anchor=anchor, point=pts, point_uv=uv,
+        self.tissue = SoftTissue(anchor=anchor, point=pts, point_uv=uv,
                                    k=np.full(len(pts), 2.0), segment=self.skull_seg[idx],
                                    alpha=1.0, beta=5.0, boundary=np.zeros(len(pts), bool),
                                    node=np.arange(len(pts)))
@@ -98,10 +98,10 @@ class Head:
         self._solver = None
 
     def solver(self):
-        from pipeline import surgery as S
+        from pipeline.model import FaceSolver
 
         if self._solver is None:
-            self._solver = S.FaceSolver(self.face, self.tissue, use_boundary=False)
+            self._solver = FaceSolver(self.face, self.tissue, use_boundary=False)
         return self._solver
 
     def run(self, plan, **kw):

@@ -94,14 +94,13 @@ def test_lefort1_on_the_phantom_moves_the_upper_lip(phantom_model, tmp_path):
 
 
 def test_tissue_model_in_memory_gives_the_same_face_as_the_model_folder(phantom_model, tmp_path):
-    from pipeline.surgery import SoftTissue, load_model, load_plan, run_surgery, simulate_surgery
+    from pipeline.model import read_model
+    from pipeline.surgery import load_plan, run_surgery, simulate_surgery
 
     model, ph, tissue_model = phantom_model
-    m = load_model(model)
-    sk = m["skull"]
-    res = simulate_surgery(m["face"], sk["points"], sk["triangles"], sk["segment"],
-                           SoftTissue.from_tissue_model(tissue_model),
-                           load_plan("mandibular_advancement_5mm"),
+    m = read_model(model)
+    res = simulate_surgery(m.face, m.skull.points, m.skull.triangles, m.skull_segment,
+                           tissue_model, load_plan("mandibular_advancement_5mm"),
                            condylar_axis=ph.truth["condylar_axis"], check_collisions=False)
     ref = run_surgery(model, "mandibular_advancement_5mm", tmp_path / "o")["result"]
     np.testing.assert_allclose(res.face_post, ref.face_post, atol=1e-6)

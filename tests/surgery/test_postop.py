@@ -5,6 +5,7 @@ import pytest
 
 from pipeline import fem
 from pipeline import muscles as M
+from pipeline.model import Surface
 from pipeline.surgery import load_plan, parse_plan
 
 
@@ -19,7 +20,7 @@ def _muscles():
 
 
 def _au(head, points, muscle):
-    surf = M.SkinSurface(points, head.face.triangles, head.face.uv)
+    surf = Surface(points, head.face.triangles, head.face.uv)
     f = M.muscle_forces(muscle, surf)
     s = head.solver()
     return s.vertex_values(s.factor.solve(fem.point_load_vector(s.basis, head.face.uv, f)))

@@ -49,7 +49,7 @@ def test_rigid_move_of_the_whole_skull_moves_the_face_rigidly(head, use_boundary
     if use_boundary:
         import dataclasses
 
-        from pipeline.surgery import FaceSolver
+        from pipeline.model import FaceSolver
 
         tissue = dataclasses.replace(head.tissue, boundary=head.face.points[:, 2] > 50)
         kw["solver"] = FaceSolver(head.face, tissue, use_boundary=True)
@@ -76,7 +76,7 @@ def test_rotation_deviation_from_rigid_falls_with_spring_stiffness(head):
     limit of stiff springs; the deviation falls like 1/k."""
     import dataclasses
 
-    from pipeline.surgery import FaceSolver
+    from pipeline.model import FaceSolver
 
     tr = RigidTransform.from_translation_rotation(rotation_deg=[0, 0, 5.0])
     errs = []

@@ -1,0 +1,31 @@
+"""The head model: its parts, its folder format and the FEM of its face.
+
+- :class:`Surface`: the one triangle-surface type (points, triangles, (u, v),
+  landmarks, named arrays; normals, areas and closest points derived once);
+- :class:`SoftTissue`: the springs from skin to bone and the surface tensors;
+- :class:`HeadModel`: face, skull, soft tissue, muscles, the condylar axis and
+  the AU library, as a model folder holds them;
+- :func:`read_model` / :func:`write_model`: the only code that knows the
+  folder's layout (:data:`FILES`);
+- :class:`FaceSolver`: the face's FEM, assembled and factorised once, used by
+  the AU library and by surgery;
+- :func:`detect_condyles`: the jaw's hinge from the mandible mesh.
+"""
+
+from ._folder import (
+    FILES,
+    find_condylar_axis,
+    model_files,
+    model_from_polydata,
+    read_model,
+    write_model,
+)
+from ._head import MANDIBLE, SKULL, HeadModel
+from ._jaw import check_condylar_axis, detect_condyles
+from ._solver import FaceSolver
+from ._surface import Surface, landmarks_from_field
+from ._tissue import SoftTissue
+
+__all__ = ["FILES", "FaceSolver", "HeadModel", "MANDIBLE", "SKULL", "SoftTissue", "Surface",
+           "check_condylar_axis", "detect_condyles", "find_condylar_axis", "landmarks_from_field",
+           "model_files", "model_from_polydata", "read_model", "write_model"]
