@@ -27,7 +27,7 @@ from ._edges import EdgeParameters, canny_edges, normalised_intensity
 from ._face import FaceGrid, face_grid, grid_mesh, remove_straps
 from ._fiducials import read_point_pairs, read_points
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
-from ._mesh import SurfaceMesh, check_uv_triangulation, triangle_quality
+from ._mesh import check_uv_triangulation, triangle_quality
 from ._mutual_information import MIRefinement, refine_mutual_information
 from ._orient import to_lps_grid
 from ._rangescan import (
@@ -93,7 +93,7 @@ __all__ = [
     "AcquisitionResult", "CLASS_LABELS", "EdgeParameters", "FaceGrid", "LANDMARK_NAMES",
     "MIRefinement",
     "RangeImage", "RangeScanParameters", "RangeScanResult", "RegistrationResult",
-    "SegmentationParameters", "SegmentationResult", "SkullTemplate", "SurfaceMesh",
+    "SegmentationParameters", "SegmentationResult", "SkullTemplate",
     "acquire", "adaptive_reduction", "canny_edges", "cast_rays", "check_point_geometry",
     "check_uv_triangulation", "detect_edges", "detect_landmarks", "edges_command",
     "face_grid", "face_surface", "find_axis", "find_face_direction", "fit_affine",

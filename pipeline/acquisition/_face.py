@@ -15,7 +15,7 @@ import warnings as _warnings
 import numpy as np
 
 from ..errors import GeometryError, InputError
-from ._mesh import SurfaceMesh
+from ..model import Surface
 from ._rangescan import RangeImage
 
 __all__ = ["FaceGrid", "face_grid", "grid_mesh", "remove_straps"]
@@ -278,7 +278,7 @@ def remove_straps(
     return dataclasses.replace(grid, range_mm=r2, status=st), int(take.sum())
 
 
-def grid_mesh(grid: FaceGrid) -> SurfaceMesh:
+def grid_mesh(grid: FaceGrid) -> Surface:
     """Full-resolution triangulation of the face grid, two triangles per cell.
 
     Triangles are counter-clockwise in (u, v) (u right, v up), which is an
@@ -314,4 +314,4 @@ def grid_mesh(grid: FaceGrid) -> SurfaceMesh:
     if grid.frame is not None:  # a tilted head, scanned upright in its own frame
         fd["parametrisation"]["v"] = "z of the head frame, mm"
         fd["parametrisation"]["head_frame_to_world"] = grid.frame.tolist()
-    return SurfaceMesh(pts, tris, pd, fd)
+    return Surface(pts, tris, point_data=pd, field_data=fd, name="face")

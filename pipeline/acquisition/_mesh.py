@@ -1,62 +1,16 @@
-"""The triangle-mesh container the acquisition stages hand to each other."""
+"""Checks of the face meshes the acquisition stages hand to each other
+(:class:`pipeline.model.Surface`): the quality and validity of their (u, v) triangulation."""
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 
 from ..errors import GeometryError
+from ..model import Surface
 
-__all__ = ["SurfaceMesh", "triangle_quality", "check_uv_triangulation"]
-
-
-@dataclasses.dataclass
-class SurfaceMesh:
-    """A triangulated surface with named point arrays.
-
-    Attributes
-    ----------
-    points : (N, 3) float ndarray
-        World (LPS) coordinates, mm.
-    triangles : (M, 3) int ndarray
-        Vertex indices; for face meshes counter-clockwise in (u, v), which is
-        an outward normal in 3-D.
-    point_data : dict name -> (N,) or (N, C) ndarray
-        E.g. ``u``, ``v``, ``uv``, ``theta``, ``range_mm``, ``repaired``,
-        ``landmark_id`` (face) or ``segment`` (skull).
-    field_data : dict name -> JSON-serialisable
-        Landmarks, parameters, provenance.
-    """
-
-    points: np.ndarray
-    triangles: np.ndarray
-    point_data: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-    field_data: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-    @property
-    def n_points(self) -> int:
-        return int(len(self.points))
-
-    @property
-    def uv(self) -> np.ndarray:
-        """(N, 2) parameter coordinates (u, v) in mm."""
-        if "uv" in self.point_data:
-            return np.asarray(self.point_data["uv"], float)
-        return np.stack([self.point_data["u"], self.point_data["v"]], axis=1)
-
-    def write(self, path) -> Any:
-        """Write as ``.vtp`` with :func:`pipeline.io.write_vtp` (atomic)."""
-        from ..io import write_vtp
-
-        return write_vtp(
-            self.points,
-            path,
-            triangles=self.triangles,
-            point_data=self.point_data,
-            field_data=self.field_data,
-        )
+__all__ = ["triangle_quality", "check_uv_triangulation"]
 
 
 def triangle_quality(uv: np.ndarray, triangles: np.ndarray) -> dict[str, Any]:
@@ -101,7 +55,7 @@ def triangle_quality(uv: np.ndarray, triangles: np.ndarray) -> dict[str, Any]:
     }
 
 
-def check_uv_triangulation(mesh: SurfaceMesh) -> dict[str, Any]:
+def check_uv_triangulation(mesh: Surface) -> dict[str, Any]:
     """Raise :class:`GeometryError` unless ``mesh`` is a valid planar triangulation in (u, v).
 
     Valid means: every triangle counter-clockwise with positive area, every

@@ -38,8 +38,8 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
+from ..model import Surface
 from ._face import FaceGrid
-from ._mesh import SurfaceMesh
 
 __all__ = ["split_mouth", "lip_line"]
 
@@ -93,18 +93,18 @@ def lip_line(anchors_uv: np.ndarray, grid: FaceGrid | None = None, *,
 
 
 def split_mouth(
-    mesh: SurfaceMesh,
+    mesh: Surface,
     grid: FaceGrid | None = None,
     *,
     tolerance_mm: float = 1.0,
     gap_mm: float = 0.02,
     warn: list | None = None,
-) -> SurfaceMesh:
+) -> Surface:
     """Split the lips of a face mesh along the lip line (module docstring).
 
     Parameters
     ----------
-    mesh : SurfaceMesh
+    mesh : Surface
         Face mesh with ``uv`` and field data ``landmarks`` (name ->
         ``{"vertex": i, ...}``) holding stomion and both cheilions.
     grid : FaceGrid, optional
@@ -118,7 +118,7 @@ def split_mouth(
 
     Returns
     -------
-    SurfaceMesh
+    Surface
         A new mesh (the input is not modified); the input itself when the
         landmarks are missing or the cut fails, with a warning.
     """
@@ -233,5 +233,5 @@ def split_mouth(
         "length_mm": length_3d, "gap_uv_mm": float(gap_mm),
         "lip_line_uv": np.stack([lu, lv], axis=1).round(3).tolist(),
     }
-    return SurfaceMesh(pts, new_tris, pdata, fdata)
+    return Surface(pts, new_tris, point_data=pdata, field_data=fdata, name="face")
 

@@ -29,8 +29,9 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from ..errors import InputError
+from ..model import Surface
 from ._face import FaceGrid
-from ._mesh import SurfaceMesh, triangle_quality
+from ._mesh import triangle_quality
 
 __all__ = [
     "adaptive_reduction",
@@ -41,13 +42,14 @@ __all__ = [
 ]
 
 
-def _subset_mesh(grid: FaceGrid, full: SurfaceMesh, keep: np.ndarray, tris: np.ndarray,
-                 method: str) -> SurfaceMesh:
+def _subset_mesh(grid: FaceGrid, full: Surface, keep: np.ndarray, tris: np.ndarray,
+                 method: str) -> Surface:
     pd = {k: np.asarray(v)[keep].copy() for k, v in full.point_data.items()}
     fd = dict(full.field_data)
     fd["reduction"] = {"method": method, "n_vertices": int(len(keep)),
                        "n_source_vertices": int(full.n_points)}
-    return SurfaceMesh(full.points[keep].copy(), np.asarray(tris, np.int64), pd, fd)
+    return Surface(full.points[keep].copy(), np.asarray(tris, np.int64), point_data=pd,
+                   field_data=fd, name="face")
 
 
 def _check_target(target: int, n: int) -> int:
@@ -70,19 +72,19 @@ def _regular_indices(grid: FaceGrid, target: int) -> tuple[np.ndarray, np.ndarra
     return _grid_pick(nz, nr), _grid_pick(nt, nc)
 
 
-def regular_reduction(grid: FaceGrid, full: SurfaceMesh, target_vertices: int) -> SurfaceMesh:
+def regular_reduction(grid: FaceGrid, full: Surface, target_vertices: int) -> Surface:
     """Uniform sub-grid of the face grid with about ``target_vertices`` vertices.
 
     Parameters
     ----------
     grid : FaceGrid
-    full : SurfaceMesh
+    full : Surface
         :func:`grid_mesh` of ``grid`` (its point data are carried over).
     target_vertices : int
 
     Returns
     -------
-    SurfaceMesh
+    Surface
         Vertices are a subset of ``full``'s; cells nearly square in (u, v).
     """
     nz, nt = grid.shape
@@ -110,7 +112,7 @@ def _delaunay(uv: np.ndarray) -> np.ndarray:
 
 def adaptive_reduction(
     grid: FaceGrid,
-    full: SurfaceMesh,
+    full: Surface,
     target_vertices: int,
     *,
     initial_fraction: float = 0.15,
@@ -118,13 +120,13 @@ def adaptive_reduction(
     quality_fraction: float = 0.08,
     min_angle_deg: float = 20.0,
     required: np.ndarray | None = None,
-) -> SurfaceMesh:
+) -> Surface:
     """Curvature-adaptive reduction to ``target_vertices`` (see the module docstring).
 
     Parameters
     ----------
     grid : FaceGrid
-    full : SurfaceMesh
+    full : Surface
         :func:`grid_mesh` of ``grid``.
     target_vertices : int
         Vertex count of the result; met exactly unless the final sliver
@@ -147,7 +149,7 @@ def adaptive_reduction(
 
     Returns
     -------
-    SurfaceMesh
+    Surface
         A Delaunay triangulation in (u, v) of a subset of ``full``'s vertices,
         counter-clockwise; ``field_data["reduction"]`` records the method.
         Slivers are avoided: no vertex within the finer grid step of another, a
@@ -490,7 +492,7 @@ def point_to_surface_distance(
     return best
 
 
-def surface_deviation(reference: SurfaceMesh, mesh: SurfaceMesh) -> dict[str, float]:
+def surface_deviation(reference: Surface, mesh: Surface) -> dict[str, float]:
     """RMS and (symmetric, sampled) Hausdorff distance between two surfaces, mm.
 
     ``rms`` and ``max_ref_to_mesh`` are over the reference vertices' distances

@@ -30,9 +30,9 @@ import numpy as np
 
 from ..errors import InputError, OutputError
 from ..io import Volume
+from ..model import Surface
 from ._edges import EdgeParameters
 from ._fiducials import read_point_pairs, read_points
-from ._mesh import SurfaceMesh
 from ._orient import to_lps_grid
 from ._registration import RegistrationResult
 from ._segmentation import SegmentationParameters, SegmentationResult, segment_tissues
@@ -66,9 +66,9 @@ Progress = Callable[[float, str], None] | None
 class AcquisitionResult:
     """Everything :func:`run_acquisition` made (also written to ``out_dir``)."""
 
-    face: SurfaceMesh
-    face_full: SurfaceMesh
-    skull: SurfaceMesh
+    face: Surface
+    face_full: Surface
+    skull: Surface
     segmentation: SegmentationResult | None
     scan: RangeScanResult
     registration: RegistrationResult | None
@@ -119,9 +119,7 @@ def write_range_image(scan: RangeScanResult, out_dir: Path, *, png: bool = True)
     from vtkmodules.vtkCommonDataModel import vtkImageData
     from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
 
-    from ..io import atomic_path
-    from ..io._mesh import write_xml
-    from ..io._vtkarrays import set_field_json, to_vtk_array
+    from ..io import atomic_path, set_field_json, to_vtk_array, write_xml
 
     g = scan.grid
     nz, nt = g.shape
@@ -550,7 +548,7 @@ def rangescan_command(
     landmarks_path: str | os.PathLike | None = None,
     target_vertices: int | None = 20000,
     regularize_slices: bool = False,
-) -> tuple[RangeScanResult, SurfaceMesh]:
+) -> tuple[RangeScanResult, Surface]:
     """``facefem rangescan VOLUME [--rays N --landmarks L --vertices N] -o DIR``:
     range.vti, range.png, face_full.vtp and (unless vertices is None) face.vtp."""
     out = _check_out_dir(out_dir, [volume_path, landmarks_path])
@@ -577,7 +575,7 @@ def skull_command(
     triangles: int | None = 60000,
     mandible_cut_path: str | os.PathLike | None = None,
     regularize_slices: bool = False,
-) -> SurfaceMesh:
+) -> Surface:
     """``facefem skull [CT] [--threshold T --labels L | --mandible-cut CUT] [--face face.vtp]
     -o DIR``: skull.vtp.
 
@@ -598,16 +596,14 @@ def skull_command(
         labels = _read(labels_path) if labels_path is not None else None
         lms = None
         if face_path is not None:
-            from ..io import read_vtp
-            from ..io._vtkarrays import field_json
+            from ..io import field_json, read_vtp
 
             lms = field_json(read_vtp(face_path), "landmarks") or None
         mesh = skull_surface(ct, threshold=float(threshold), labels=labels,
                              mandible_cut=mandible_cut_path, landmarks=lms,
                              target_triangles=triangles, warn=warn)
     elif face_path is not None:
-        from ..io import read_vtp
-        from ..io._vtkarrays import field_json, polydata_to_arrays
+        from ..io import field_json, polydata_to_arrays, read_vtp
 
         poly = read_vtp(face_path)
         arr = polydata_to_arrays(poly)

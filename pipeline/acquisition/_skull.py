@@ -61,7 +61,7 @@ from scipy import ndimage
 from ..errors import FormatError, GeometryError, InputError, ReadError
 from ..geometry import Cut, cut_from_spec
 from ..io import Volume
-from ._mesh import SurfaceMesh
+from ..model import Surface
 from ._orient import to_lps_grid
 
 __all__ = ["skull_surface", "fit_template_skull", "SkullTemplate", "phantom_template",
@@ -84,7 +84,7 @@ def _mesh_volume(points: np.ndarray, tris: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
-def decimate_quadric(mesh: SurfaceMesh, target_triangles: int) -> SurfaceMesh:
+def decimate_quadric(mesh: Surface, target_triangles: int) -> Surface:
     """Quadric-error decimation (VTK's vtkQuadricDecimation) to about ``target_triangles``.
 
     Point arrays are interpolated by VTK (``segment`` is re-rounded to 0/1).
@@ -116,8 +116,8 @@ def decimate_quadric(mesh: SurfaceMesh, target_triangles: int) -> SurfaceMesh:
             pd[k] = np.asarray(mesh.point_data[k])[near]
     if "segment" in pd:
         pd["segment"] = np.rint(pd["segment"]).astype(np.uint8)
-    return SurfaceMesh(np.asarray(out["points"]), np.asarray(out["triangles"], np.int64), pd,
-                       dict(mesh.field_data))
+    return Surface(np.asarray(out["points"]), np.asarray(out["triangles"], np.int64),
+                   point_data=pd, field_data=dict(mesh.field_data), name="skull")
 
 
 # -- the user's mandible cut ----------------------------------------------------------------
@@ -324,7 +324,7 @@ def _jsonable(value: Any) -> Any:
                                  else str(o)))
 
 
-def _apply_mandible_cut(mesh: SurfaceMesh, cut: Cut, source: str, spec: Any) -> dict:
+def _apply_mandible_cut(mesh: Surface, cut: Cut, source: str, spec: Any) -> dict:
     """Set ``segment`` to the cut region (in place); the field-data record of the cut."""
     pts = mesh.points
     depth = cut.depth(pts)
@@ -363,7 +363,7 @@ def skull_surface(
     mandible_cut: Cut | Mapping[str, Any] | str | os.PathLike | None = None,
     landmarks: Mapping[str, Any] | None = None,
     warn: list | None = None,
-) -> SurfaceMesh:
+) -> Surface:
     """Extract the skull (and mandible) surface from a CT.
 
     Parameters
@@ -395,7 +395,7 @@ def skull_surface(
 
     Returns
     -------
-    SurfaceMesh
+    Surface
         World LPS points (mm), outward-oriented triangles, point data
         ``segment`` (uint8, 0 skull, 1 mandible) and ``component``; field
         data ``skull`` with ``mandible_from`` ("labels", "cut",
@@ -499,9 +499,11 @@ def skull_surface(
                     "(mandible_cut=, facefem skull/acquire --mandible-cut FILE)")
     if dropped:
         warn.append(f"skull: {dropped} bone voxels in small islands removed")
-    mesh = SurfaceMesh(pts, faces, {"segment": segment, "component": comp.astype(np.int32)},
-                       {"skull": {"threshold": float(threshold), "mandible_from": how,
-                                  "components_kept": len(keep), "island_voxels_removed": dropped}})
+    mesh = Surface(pts, faces, name="skull",
+                   point_data={"segment": segment, "component": comp.astype(np.int32)},
+                   field_data={"skull": {"threshold": float(threshold), "mandible_from": how,
+                                         "components_kept": len(keep),
+                                         "island_voxels_removed": dropped}})
     if target_triangles is not None and len(faces) > target_triangles:
         mesh = decimate_quadric(mesh, int(target_triangles))
         mesh.field_data["skull"]["decimated_to_triangles"] = int(len(mesh.triangles))
@@ -514,7 +516,7 @@ def skull_surface(
 class SkullTemplate:
     """A skull surface with the face landmarks and face bounding box of its head."""
 
-    mesh: SurfaceMesh
+    mesh: Surface
     landmarks: dict[str, list[float]]
     face_bounds: np.ndarray  # (2, 3) min/max corner of the face surface, mm
 
@@ -549,7 +551,7 @@ def fit_template_skull(
     face_bounds: np.ndarray | None = None,
     template: SkullTemplate | None = None,
     warn: list | None = None,
-) -> tuple[SurfaceMesh, dict[str, Any]]:
+) -> tuple[Surface, dict[str, Any]]:
     """Scale a template skull non-proportionally onto a face.
 
     Parameters
@@ -564,7 +566,7 @@ def fit_template_skull(
 
     Returns
     -------
-    mesh : SurfaceMesh
+    mesh : Surface
         The fitted skull.
     fit : dict
         ``scale`` (3,), ``offset`` (3,) with ``p = scale * p_template + offset``,
@@ -611,8 +613,9 @@ def fit_template_skull(
         warn.append(f"template fit scales {np.round(scale, 3).tolist()} are implausible for a head")
     m = template.mesh
     pts = m.points * scale + offset
-    mesh = SurfaceMesh(pts, m.triangles.copy(), {k: v.copy() for k, v in m.point_data.items()},
-                       {"skull": {"template": True, "method": method}})
+    mesh = Surface(pts, m.triangles.copy(), name="skull",
+                   point_data={k: v.copy() for k, v in m.point_data.items()},
+                   field_data={"skull": {"template": True, "method": method}})
     fit = {"method": method, "scale": scale.tolist(), "offset": offset.tolist(),
            "residuals_mm": residuals}
     mesh.field_data["skull"]["fit"] = fit

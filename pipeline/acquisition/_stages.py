@@ -16,10 +16,11 @@ from scipy import ndimage
 
 from ..errors import GeometryError, InputError
 from ..io import Volume
+from ..model import Surface
 from ._edges import EdgeParameters, canny_edges, canny_image, normalised_intensity
 from ._face import FaceGrid, face_grid, grid_mesh, remove_straps
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
-from ._mesh import SurfaceMesh, check_uv_triangulation
+from ._mesh import check_uv_triangulation
 from ._mouth import split_mouth
 from ._mutual_information import refine_mutual_information
 from ._orient import to_lps_grid
@@ -527,7 +528,7 @@ def face_surface(
     *,
     landmarks: dict[str, Any] | None = None,
     warn: list | None = None,
-) -> SurfaceMesh:
+) -> Surface:
     """Full-resolution face mesh with (u, v) and landmarks.
 
     Landmarks are detected on the range image; entries of ``landmarks``
@@ -574,9 +575,9 @@ def face_surface(
 
 
 def reduce_face(
-    scan: RangeScanResult, full: SurfaceMesh, target_vertices: int = 20000, *,
+    scan: RangeScanResult, full: Surface, target_vertices: int = 20000, *,
     method: str = "adaptive", mouth: bool = True, warn: list | None = None,
-) -> tuple[SurfaceMesh, dict[str, Any]]:
+) -> tuple[Surface, dict[str, Any]]:
     """Reduce the face mesh, split the lips, check that it is a valid (u, v) triangulation.
 
     Parameters
@@ -590,7 +591,7 @@ def reduce_face(
 
     Returns
     -------
-    mesh : SurfaceMesh
+    mesh : Surface
         Landmark vertices are kept (adaptive) and ``landmark_id`` carried over;
         point data ``lip_margin`` and field data ``mouth`` when split.
     quality : dict

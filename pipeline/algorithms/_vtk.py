@@ -11,7 +11,7 @@ from typing import Any
 from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 
 from ..errors import FaceFEMError
-from ..io._vtkupdate import output_of, run_algorithm
+from ..io import output_of, run_algorithm
 
 __all__ = ["VTKPythonAlgorithmBase", "run_algorithm", "output_of"]
 

@@ -24,8 +24,7 @@ __all__ = ["EdgeFilter", "CryoRegistrationFilter", "RangeScanFilter", "SkullFilt
 
 def volume_from_image(image: Any, *, source: str = "input"):
     """A :class:`pipeline.io.Volume` from a ``vtkImageData`` (active scalars)."""
-    from ..io import Volume
-    from ..io._vtkarrays import field_json, volume_arrays
+    from ..io import Volume, field_json, volume_arrays
 
     arr, spacing, origin, direction = volume_arrays(image, source=source)
     meta = field_json(image, "facefem_metadata") or {}
@@ -38,8 +37,7 @@ def volume_from_image(image: Any, *, source: str = "input"):
 
 
 def _image(volume: Any, name: str):
-    from ..io import image_from_volume
-    from ..io._vtkarrays import set_field_json
+    from ..io import image_from_volume, set_field_json
 
     img = image_from_volume(volume, name=name)
     set_field_json(img, "facefem_metadata", {"modality": volume.modality, "units": volume.units})
@@ -47,7 +45,7 @@ def _image(volume: Any, name: str):
 
 
 def polydata_from_mesh(mesh: Any):
-    """``vtkPolyData`` of a :class:`pipeline.acquisition.SurfaceMesh` (field data as JSON)."""
+    """``vtkPolyData`` of a :class:`pipeline.model.Surface` (field data as JSON)."""
     from ..io import polydata_from_arrays
 
     return polydata_from_arrays(mesh.points, triangles=mesh.triangles,
@@ -120,7 +118,7 @@ class CryoRegistrationFilter(_ImageToX):
 
         from ..acquisition import read_point_pairs, register_cryo, to_lps_grid
         from ..errors import InputError
-        from ..io._vtkarrays import set_field_json
+        from ..io import set_field_json
 
         if not self._fiducials:
             raise InputError("CryoRegistrationFilter: no fiducial file set")
@@ -239,7 +237,7 @@ class SegmentationFilter(_ImageToX):
         from vtkmodules.vtkCommonDataModel import vtkImageData
 
         from ..acquisition import SegmentationParameters, segment_tissues
-        from ..io._vtkarrays import set_field_json
+        from ..io import set_field_json
 
         a, f, s = self._t
         seg = segment_tissues(self._input_volume(in_info), SegmentationParameters(

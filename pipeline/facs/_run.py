@@ -24,7 +24,18 @@ import numpy as np
 
 from .._progress import Progress, report, scaled
 from ..errors import InputError
+from ..io import write_text_atomic
 from ..model import FILES, MANDIBLE, FaceSolver, HeadModel, Surface, read_model, write_model
+from ..muscles import (
+    BoneSurfaces,
+    check_attachments,
+    check_landmarks,
+    muscle_fields,
+    muscles_to_dict,
+    parse_muscles,
+    place_muscles,
+    write_muscle_preview,
+)
 from ._actions import FACS, load_facs
 from ._build import JawModel, build_au_library
 from ._library import AULibrary
@@ -38,8 +49,6 @@ LIBRARY_FILE = FILES["au_library"]
 def landmark_table(lib: AULibrary, landmarks: Mapping[str, object]) -> dict:
     """Displacement (mm, [dx, dy, dz]) at the render vertex nearest each landmark, for every
     emotion (full intensity) and every full AU."""
-    from ..muscles import check_landmarks
-
     idx = {n: int(np.argmin(np.linalg.norm(lib.x0 - p, axis=1)))
            for n, p in check_landmarks(dict(landmarks), ()).items()}
     out: dict[str, dict] = {}
@@ -88,8 +97,6 @@ def au_library_for(solver: FaceSolver, face: Surface, bones, *,
     placed : dict name -> Muscle
     fields : dict name -> the muscles' fibres and forces (for the preview)
     """
-    from ..muscles import check_attachments, check_landmarks, muscle_fields, place_muscles
-
     facs = load_facs() if facs is None else facs
     report(progress, 0.0, "placing muscles")
     warnings: list[str] = []
@@ -120,9 +127,6 @@ def write_au_outputs(model_dir: str | os.PathLike, lib: AULibrary, placed: Mappi
                      face: Surface, bones, fields: Mapping, *,
                      progress: Progress | None = None) -> dict[str, Path]:
     """Write the AU stage's files into a model folder (module docstring)."""
-    from ..io import write_text_atomic
-    from ..muscles import muscles_to_dict, write_muscle_preview
-
     d = Path(model_dir)
     d.mkdir(parents=True, exist_ok=True)
     paths = write_model(HeadModel(face=face, muscles=muscles_to_dict(placed)), d,
@@ -158,8 +162,6 @@ def run_au_library(model_dir: str | os.PathLike, *,
     ``nodal`` the library keeps the FEM DOF vectors and ``au_library.fau``
     stores them (float32); by default it holds the render fields only.
     """
-    from ..muscles import BoneSurfaces, parse_muscles
-
     d = Path(model_dir)
     report(progress, 0.0, "reading the model")
     model = read_model(d)

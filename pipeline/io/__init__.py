@@ -12,7 +12,7 @@ All writers are atomic (temporary file, then rename).
 from ._atomic import atomic_path, write_bytes_atomic, write_text_atomic
 from ._dicom import read_dicom_series, write_dicom_series
 from ._documents import read_document
-from ._mesh import read_vtp, write_pvd, write_vtp, write_vtu
+from ._mesh import read_vtp, write_pvd, write_vtp, write_vtu, write_xml
 from ._read import READ_SUFFIXES, WRITE_SUFFIXES, orientation_matrix, read_volume, write_volume
 from ._regularize import regularized_gaps
 from ._summary import describe_volume, guess_modality, orientation_code
@@ -24,6 +24,7 @@ from ._vtkarrays import (
     polydata_from_arrays,
     polydata_to_arrays,
     set_field_json,
+    to_vtk_array,
     volume_arrays,
 )
 
@@ -33,8 +34,17 @@ __all__ = [
     "orientation_code", "orientation_matrix", "polydata_from_arrays", "polydata_to_arrays",
     "read_dicom_series", "read_document", "read_volume", "read_vtp", "regularized_gaps",
     "set_field_json", "volume_arrays", "write_bytes_atomic", "write_dicom_series", "write_pvd",
-    "write_text_atomic", "write_volume", "write_vtp", "write_vtu", "run_algorithm",
+    "write_text_atomic", "write_volume", "write_vtp", "write_vtu", "write_xml", "to_vtk_array",
+    "output_of", "run_algorithm",
 ]
+
+
+def output_of(algorithm, port: int = 0):
+    """The output data object of an updated VTK algorithm's port
+    (:func:`pipeline.io._vtkupdate.output_of`, imported on first use)."""
+    from ._vtkupdate import output_of as _out
+
+    return _out(algorithm, port)
 
 
 def run_algorithm(algorithm, port: int = 0):

@@ -58,7 +58,7 @@ class Surface:
         Vertex positions, LPS mm.
     triangles : (T, 3) array_like of int
         Vertex indices; on a face counter-clockwise in (u, v), i.e. an outward
-        normal in 3-D.
+        normal in 3-D. May be empty (a point set).
     uv : (N, 2) array_like, optional
         Surface parameters, mm; otherwise taken from point data ``u``/``v``
         (or ``uv``) when there.
@@ -75,8 +75,8 @@ class Surface:
     Raises
     ------
     InputError
-        Points not a finite (N, 3) array, triangles not a non-empty integer
-        (T, 3) array within 0..N-1, or uv/normals of the wrong shape.
+        Points not a finite (N, 3) array, triangles not an integer (T, 3) array
+        within 0..N-1, or uv/normals of the wrong shape.
     """
 
     def __init__(self, points, triangles, uv=None, *, normals=None, landmarks=None,
@@ -127,11 +127,13 @@ class Surface:
     @triangles.setter
     def triangles(self, value) -> None:
         t = np.asarray(value)
-        if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0 or t.dtype.kind not in "iu":
-            raise InputError(f"{self.name} triangles must be a non-empty (T, 3) integer array, "
+        if t.size == 0 and t.ndim in (1, 2):  # a surface may have no triangles (yet)
+            t = np.zeros((0, 3), np.int64)
+        if t.ndim != 2 or t.shape[1] != 3 or t.dtype.kind not in "iu":
+            raise InputError(f"{self.name} triangles must be a (T, 3) integer array, "
                              f"got shape {t.shape} dtype {t.dtype}")
         t = t.astype(np.int64)
-        if t.min() < 0 or t.max() >= len(self._points):
+        if len(t) and (t.min() < 0 or t.max() >= len(self._points)):
             raise InputError(f"{self.name} triangles refer to vertices outside "
                              f"0..{len(self._points) - 1}")
         self._triangles = t
@@ -160,17 +162,17 @@ class Surface:
     # --- what is derived -----------------------------------------------------------
     @property
     def uv(self) -> np.ndarray | None:
-        """(N, 2) surface parameters (u, v), mm, or None when the surface has none."""
+        """(N, 2) surface parameters (u, v), mm, or None when the surface has none (read
+        from point data each time: stages edit point data in place)."""
         if self._uv is not None:
             return self._uv
         pd = self.point_data
         if "u" in pd and "v" in pd:
-            return self._cached("uv", lambda: self._check_pairs(np.stack(
-                [np.asarray(pd["u"], float).reshape(-1),
-                 np.asarray(pd["v"], float).reshape(-1)], axis=1), 2, "(u, v)"))
+            return self._check_pairs(np.stack([np.asarray(pd["u"], float).reshape(-1),
+                                               np.asarray(pd["v"], float).reshape(-1)], axis=1),
+                                     2, "(u, v)")
         if "uv" in pd and np.ndim(pd["uv"]) == 2:
-            return self._cached("uv", lambda: self._check_pairs(
-                np.asarray(pd["uv"], float)[:, :2], 2, "(u, v)"))
+            return self._check_pairs(np.asarray(pd["uv"], float)[:, :2], 2, "(u, v)")
         return None
 
     def require_uv(self) -> np.ndarray:
@@ -183,9 +185,9 @@ class Surface:
 
     @property
     def landmarks(self) -> dict[str, np.ndarray]:
-        """Landmarks name -> (3,) LPS mm (field data ``landmarks`` unless given)."""
+        """Landmarks name -> (3,) LPS mm (field data ``landmarks`` unless set)."""
         if self._landmarks is None:
-            self._landmarks = landmarks_from_field(self.field_data.get("landmarks"))
+            return landmarks_from_field(self.field_data.get("landmarks"))
         return self._landmarks
 
     @landmarks.setter
@@ -268,6 +270,17 @@ class Surface:
               if len(v) == n_other + n_tri}
         return cls(a["points"], a["triangles"], point_data=dict(a["point_data"]),
                    cell_data=cd, field_data=field_data(poly), name=name)
+
+    def write(self, path):
+        """Write as ``.vtp`` (:func:`pipeline.io.write_vtp`, atomic): points, triangles and the
+        named arrays as they are."""
+        from ..io import write_vtp
+
+        arrays = {"triangles": self._triangles, "point_data": self.point_data,
+                  "field_data": self.field_data}
+        if self.cell_data:
+            arrays["cell_data"] = self.cell_data
+        return write_vtp(self._points, path, **arrays)
 
     def with_points(self, points) -> Surface:
         """The same surface (triangles, uv, arrays; not the derived normals) at new points."""

@@ -48,7 +48,7 @@ def render_face_and_skull(
 
     Parameters
     ----------
-    face, skull : SurfaceMesh
+    face, skull : pipeline.model.Surface
         World (LPS) meshes.
     path : path-like
         Output ``.png`` (written atomically).

@@ -20,7 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from ..io import write_bytes_atomic, write_vtp
+from ..model import model_files
+from ..muscles import load_muscle_file
+from ._outputs import _midline_section
 from ._run import run_surgery
+from ._simulate import expression_displacement, move_muscles
 
 __all__ = ["run_surgery_demo", "DEMO_PLANS", "SMILE_MUSCLES"]
 
@@ -41,11 +46,6 @@ def run_surgery_demo(model_dir: str | os.PathLike, out_dir: str | os.PathLike, *
     muscles : mapping name -> Muscle, optional
         Placed muscles (default: ``muscles.json`` of the model folder, if any).
     """
-    from ..io import write_vtp
-    from ..model import model_files
-    from ..muscles import load_muscle_file
-    from ._simulate import expression_displacement
-
     out = Path(out_dir)
     summary: dict[str, Any] = {}
     for plan in plans:
@@ -59,8 +59,6 @@ def run_surgery_demo(model_dir: str | os.PathLike, out_dir: str | os.PathLike, *
             path = model_files(model_dir)["muscles"]
             mus = load_muscle_file(path) if path is not None else None
         if mus is not None:
-            from ._simulate import move_muscles
-
             acts = {m: smile_activation for m in SMILE_MUSCLES if m in mus}
             if acts:
                 post_mus, _ = move_muscles(mus, res.skull, res.realised.segment_transforms(),
@@ -84,9 +82,6 @@ def run_surgery_demo(model_dir: str | os.PathLike, out_dir: str | os.PathLike, *
 
 def _smile_png(res, pre, post, path: Path) -> Path:
     from PIL import Image, ImageDraw
-
-    from ..io import write_bytes_atomic
-    from ._outputs import _midline_section
 
     lm = [r["pre_mm"] for r in res.landmarks if r["kind"] == "soft"]
     x0 = float(np.mean([p[0] for p in lm])) if lm else float(res.face_pre[:, 0].mean())

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import InputError, OutputError
 from ..model import HeadModel, Surface, read_model, write_model
+from ..muscles import muscles_to_dict, parse_muscles
 from ._plan import SurgeryPlan, load_plan
 from ._simulate import SurgeryResult, simulate_surgery
 
@@ -42,8 +43,6 @@ __all__ = ["run_surgery", "read_surgery_model", "simulate_model"]
 
 def _write_postop_model(res: SurgeryResult, model: HeadModel, out: Path) -> dict[str, Path]:
     """The post-operative model folder ``out/model`` (module docstring)."""
-    from ..muscles import muscles_to_dict
-
     face = model.face.with_points(res.face_post)
     face.landmarks = {r["landmark"]: r["post_mm"] for r in res.landmarks if r["kind"] == "soft"}
     face.field_data["surgery"] = {"plan": res.realised.plan.name, "warnings": res.warnings}
@@ -137,8 +136,6 @@ def simulate_model(model: HeadModel, plan: str | os.PathLike | SurgeryPlan, *,
     """A surgery plan on a head model (:func:`simulate_surgery` on its face, skull, soft
     tissue, muscles and condylar axis); the model's reading warnings come first in the
     result's."""
-    from ..muscles import parse_muscles
-
     p = plan if isinstance(plan, SurgeryPlan) else load_plan(plan)
     if model.skull is None or model.tissue is None:
         raise InputError("surgery needs a head model with a skull and soft tissue (springs)")

@@ -65,7 +65,7 @@ from ._stiffness import (
     series_stiffness,
     template_run_lengths,
 )
-from ._surface import Surface, as_surface, vertex_areas, vertex_normals
+from ._surface import as_surface, vertex_areas, vertex_normals
 from ._table import (
     DEFAULT_LABELS,
     DEFAULT_MODULI_KPA,
@@ -79,7 +79,7 @@ from ._table import (
 __all__ = [
     "DEFAULT_LABELS", "DEFAULT_MODULI_KPA", "DEFAULT_TEMPLATE_THICKNESS_MM", "FLAG_AIR",
     "FLAG_REPAIRED", "FLAG_RIGID", "FLAG_TEMPLATE", "MAIN", "MAP_NAMES", "MAP_RANGES",
-    "REQUIRED_CLASSES", "STRUT", "Surface", "TissueModel", "TissueTable", "TriangleLocator",
+    "REQUIRED_CLASSES", "STRUT", "TissueModel", "TissueTable", "TriangleLocator",
     "UVCanvas", "as_surface", "build_tissue_model", "default_maps", "default_tissue_table",
     "describe_result",
     "face_with_maps", "fill_air", "fill_air_fractions", "find_model_files", "fraction_lengths",

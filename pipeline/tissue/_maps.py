@@ -48,7 +48,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import FormatError, InputError, ReadError
-from ._surface import Surface, boundary_vertices
+from ..model import Surface
+from ._surface import boundary_vertices
 from ._table import TissueTable
 
 __all__ = [
@@ -546,7 +547,7 @@ def _landmarks_uv(face: Surface, uv: np.ndarray) -> dict[str, np.ndarray]:
     lid = face.point_data.get("landmark_id")
     if lid is not None and not out:
         try:
-            from ..acquisition._landmarks import LANDMARK_NAMES
+            from ..acquisition import LANDMARK_NAMES
         except ImportError:  # pragma: no cover
             LANDMARK_NAMES = ()
         lid = np.asarray(lid).reshape(-1)

@@ -47,7 +47,7 @@ import numpy as np
 
 from ..errors import GeometryError, InputError
 from ..io import Volume
-from ..model import SoftTissue
+from ..model import SoftTissue, Surface
 from ._maps import (
     MAP_NAMES,
     UVCanvas,
@@ -67,7 +67,7 @@ from ._stiffness import (
     series_stiffness,
     template_run_lengths,
 )
-from ._surface import Surface, as_surface, vertex_areas, vertex_neighbours, vertex_normals
+from ._surface import as_surface, vertex_areas, vertex_neighbours, vertex_normals
 from ._table import TissueTable, default_tissue_table, load_tissue_table
 
 __all__ = ["TissueModel", "build_tissue_model", "MAIN", "STRUT", "FLAG_AIR", "FLAG_REPAIRED",
@@ -562,7 +562,7 @@ def build_tissue_model(
     """
     face_s = as_surface(face, "face")
     skull_s = as_surface(skull, "skull")
-    uv = face_s.uv()
+    uv = face_s.require_uv()
     table = _as_table(tissue_table)
     if on_missing not in ("error", "drop", "rigid"):
         raise InputError(f"on_missing must be 'error', 'drop' or 'rigid', got {on_missing!r}")

@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 from ..io import polydata_from_arrays, set_field_json
+from ..model import Surface
 from ._maps import UVCanvas, image_from_vertex_values, write_colour_png
 from ._model import FLAG_RIGID, MAIN, TissueModel
-from ._surface import Surface
 
 __all__ = ["springs_polydata", "face_with_maps", "stiffness_image", "write_stiffness_png",
            "summary"]
@@ -78,7 +78,7 @@ def springs_polydata(model: TissueModel):
 
 def face_with_maps(face_poly: Any, model: TissueModel):
     """A new ``vtkPolyData``: ``face_poly`` plus the maps and node arrays (input unchanged)."""
-    from ..io._vtkarrays import to_vtk_array
+    from ..io import to_vtk_array
 
     out = face_poly.NewInstance()
     out.DeepCopy(face_poly)
@@ -115,7 +115,7 @@ def stiffness_image(model: TissueModel, face: Surface, canvas: UVCanvas) -> np.n
     """
     k = model.node_values(model.k / model.area)
     fill = np.nan_to_num(k, nan=float(np.nanmin(k)) if np.isfinite(k).any() else 0.0)
-    img = image_from_vertex_values(face.uv(), face.triangles, fill, canvas)
+    img = image_from_vertex_values(face.require_uv(), face.triangles, fill, canvas)
     return img
 
 

@@ -75,7 +75,7 @@ def _canvas(face, range_vti: Path | None, range_png: Path | None) -> UVCanvas:
     (u0, u1, v0, v1) = (origin, origin + (dims - 1) spacing), which is the
     convention of :func:`uv_to_pixel`. Without it: the face's (u, v) box.
     """
-    uv = face.uv()
+    uv = face.require_uv()
     shape = None
     extent = None
     if range_vti is not None:

@@ -1,54 +1,25 @@
-"""Triangle-surface inputs of the tissue model and their per-vertex geometry.
+"""Triangle-surface inputs of the tissue model (as :class:`pipeline.model.Surface`) and
+their per-vertex geometry.
 
 A surface can be given as a ``vtkPolyData``, as the dict of
 :func:`pipeline.io.polydata_to_arrays`, or as any object with ``points``,
 ``triangles``, ``point_data`` (and optionally ``field_data``) attributes
-(e.g. ``pipeline.acquisition``'s ``SurfaceMesh``). It is normalised once to
+(e.g. a :class:`pipeline.model.Surface`). It is normalised once to
 :class:`Surface`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import numpy as np
 
 from .. import geometry
 from ..errors import InputError
+from ..model import Surface
 
-__all__ = ["Surface", "as_surface", "vertex_normals", "vertex_areas", "vertex_neighbours",
+__all__ = ["as_surface", "vertex_normals", "vertex_areas", "vertex_neighbours",
            "boundary_vertices"]
-
-
-@dataclasses.dataclass
-class Surface:
-    """A triangle surface: (N, 3) points (LPS mm), (T, 3) triangles, named arrays."""
-
-    points: np.ndarray
-    triangles: np.ndarray
-    point_data: dict[str, np.ndarray]
-    field_data: dict[str, Any]
-    cell_data: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-
-    @property
-    def n_points(self) -> int:
-        return int(len(self.points))
-
-    def uv(self, name: str = "face") -> np.ndarray:
-        """(N, 2) parameter coordinates from point data ``u``, ``v`` (or ``uv``), mm."""
-        pd = self.point_data
-        if "u" in pd and "v" in pd:
-            uv = np.stack([np.asarray(pd["u"], float).reshape(-1),
-                           np.asarray(pd["v"], float).reshape(-1)], axis=1)
-        elif "uv" in pd and np.asarray(pd["uv"]).ndim == 2:
-            uv = np.asarray(pd["uv"], float)[:, :2]
-        else:
-            raise InputError(f"{name} mesh has no point data 'u' and 'v' (the (u, v) "
-                             "parametrisation, mm); it must come from the acquisition stage")
-        if uv.shape != (self.n_points, 2) or not np.isfinite(uv).all():
-            raise InputError(f"{name} mesh: (u, v) must be finite, one pair per point")
-        return uv
 
 
 def as_surface(obj: Any, name: str) -> Surface:
@@ -60,39 +31,24 @@ def as_surface(obj: Any, name: str) -> Surface:
         Not a surface, no triangles, bad shapes or non-finite points.
     """
     if isinstance(obj, Surface):
-        return obj
-    if hasattr(obj, "GetPoints"):
-        from ..io import field_data, polydata_to_arrays
-
-        d = polydata_to_arrays(obj)
-        n_verts = obj.GetNumberOfVerts() + obj.GetNumberOfLines()
-        cd = {k: np.asarray(v)[n_verts:] for k, v in d["cell_data"].items()
-              if len(v) == n_verts + len(d["triangles"])}
-        surf = Surface(d["points"], d["triangles"], dict(d["point_data"]), field_data(obj), cd)
+        surf = obj
+    elif hasattr(obj, "GetPoints"):
+        surf = Surface.from_polydata(obj, name)
     elif isinstance(obj, dict) and "points" in obj:
-        tris = obj.get("triangles", np.zeros((0, 3)))
-        surf = Surface(np.asarray(obj["points"]), np.asarray(tris),
-                       dict(obj.get("point_data", {})), dict(obj.get("field_data", {})),
-                       dict(obj.get("cell_data", {})))
+        surf = Surface(obj["points"], obj.get("triangles", np.zeros((0, 3), np.int64)),
+                       point_data=obj.get("point_data"), field_data=obj.get("field_data"),
+                       cell_data=obj.get("cell_data"), name=name)
     elif hasattr(obj, "points") and hasattr(obj, "triangles"):
-        surf = Surface(np.asarray(obj.points), np.asarray(obj.triangles),
-                       dict(getattr(obj, "point_data", {}) or {}),
-                       dict(getattr(obj, "field_data", {}) or {}))
+        surf = Surface(obj.points, obj.triangles, point_data=getattr(obj, "point_data", None),
+                       field_data=getattr(obj, "field_data", None), name=name)
     else:
         raise InputError(f"{name}: expected a vtkPolyData, a dict of arrays or a mesh object, "
                          f"got {type(obj).__name__}")
-    pts = np.asarray(surf.points, dtype=float)
-    tris = np.asarray(surf.triangles)
-    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 3:
-        raise InputError(f"{name}: points must have shape (N, 3) with N >= 3, got {pts.shape}")
-    if not np.isfinite(pts).all():
-        raise InputError(f"{name}: points contain NaN or inf")
-    if tris.ndim != 2 or tris.shape[1] != 3 or len(tris) == 0:
-        raise InputError(f"{name}: needs triangles of shape (T, 3), got {tris.shape}")
-    tris = tris.astype(np.int64)
-    if tris.min() < 0 or tris.max() >= len(pts):
-        raise InputError(f"{name}: triangle indices outside 0..{len(pts) - 1}")
-    surf.points, surf.triangles = pts, tris
+    if surf.n_points < 3:
+        raise InputError(f"{name}: points must have shape (N, 3) with N >= 3, got "
+                         f"{surf.points.shape}")
+    if surf.n_triangles == 0:
+        raise InputError(f"{name}: needs triangles of shape (T, 3), got none")
     return surf
 
 

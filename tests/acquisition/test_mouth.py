@@ -7,8 +7,9 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from pipeline.acquisition import SurfaceMesh, check_uv_triangulation, face_surface, reduce_face
+from pipeline.acquisition import check_uv_triangulation, face_surface, reduce_face
 from pipeline.acquisition._mouth import split_mouth
+from pipeline.model import Surface
 
 
 def _grid_face(n: int = 21, h: float = 2.0, line_v: float = 0.3):
@@ -34,9 +35,9 @@ def _grid_face(n: int = 21, h: float = 2.0, line_v: float = 0.3):
     ids = np.full(len(uv), -1, np.int32)
     for d in lms.values():
         ids[d["vertex"]] = d["id"]
-    return SurfaceMesh(pts, np.array(tris), {"uv": uv, "u": uv[:, 0].copy(),
-                                             "v": uv[:, 1].copy(), "landmark_id": ids},
-                       {"landmarks": lms})
+    return Surface(pts, np.array(tris), point_data={"uv": uv, "u": uv[:, 0].copy(),
+                                                    "v": uv[:, 1].copy(), "landmark_id": ids},
+                   field_data={"landmarks": lms})
 
 
 def _triangle_components(tris: np.ndarray) -> int:

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from pipeline.acquisition import (
-    SurfaceMesh,
     adaptive_reduction,
     check_uv_triangulation,
     face_surface,
@@ -18,6 +17,7 @@ from pipeline.acquisition import (
 )
 from pipeline.acquisition._reduction import _rasterize, point_triangle_distance
 from pipeline.errors import GeometryError, InputError
+from pipeline.model import Surface
 
 
 def test_point_triangle_distance_matches_the_analytic_cases():
@@ -100,7 +100,7 @@ def test_reduced_meshes_are_valid_uv_triangulations(headsq_meshes):
         inner = ada.field_data["mouth"]["path_vertices"][1:-1]
         uv = ada.uv.copy()
         uv[ada.point_data["lip_margin"] == 2] = uv[inner]
-        area = _uv_area(SurfaceMesh(ada.points, ada.triangles, {"uv": uv}))
+        area = _uv_area(Surface(ada.points, ada.triangles, point_data={"uv": uv}))
         assert _uv_area(ada) < area
         box = np.ptp(full.uv, axis=0).prod()
         assert area == pytest.approx(box, rel=1e-9)
@@ -110,7 +110,7 @@ def test_reduced_meshes_are_valid_uv_triangulations(headsq_meshes):
             assert ada.point_data["landmark_id"][d["vertex"]] == d["id"]
 
 
-def _uv_area(mesh: SurfaceMesh) -> float:
+def _uv_area(mesh: Surface) -> float:
     uv, t = mesh.uv, mesh.triangles
     a, b, c = uv[t[:, 0]], uv[t[:, 1]], uv[t[:, 2]]
     return float(0.5 * ((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0]).sum())
@@ -128,7 +128,7 @@ def test_adaptive_mesh_is_closer_than_a_regular_one_at_equal_vertex_count(headsq
 def test_check_uv_triangulation_rejects_a_flipped_triangle(headsq_meshes):
     full, meshes = headsq_meshes
     ada = meshes[1500][0]
-    bad = SurfaceMesh(ada.points, ada.triangles.copy(), dict(ada.point_data))
+    bad = Surface(ada.points, ada.triangles.copy(), point_data=dict(ada.point_data))
     bad.triangles[0] = bad.triangles[0][[0, 2, 1]]
     with pytest.raises(GeometryError, match="flipped"):
         check_uv_triangulation(bad)

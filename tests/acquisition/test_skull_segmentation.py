@@ -10,13 +10,13 @@ from pipeline.acquisition import (
     CLASS_LABELS,
     SegmentationParameters,
     SkullTemplate,
-    SurfaceMesh,
     fit_template_skull,
     segment_tissues,
     skull_surface,
 )
 from pipeline.errors import GeometryError, InputError
 from pipeline.io import Volume
+from pipeline.model import Surface
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +67,7 @@ def test_empty_bone_class_is_a_clear_error():
 def test_template_fit_recovers_a_non_proportional_scale():
     pts = np.array([[0.0, 0, 0], [10, 0, 0], [0, 20, 0], [0, 0, 30]])
     tmpl = SkullTemplate(
-        SurfaceMesh(pts, np.array([[0, 1, 2], [0, 2, 3]]), {"segment": np.zeros(4, np.uint8)}),
+        Surface(pts, np.array([[0, 1, 2], [0, 2, 3]]), point_data={"segment": np.zeros(4, np.uint8)}),
         {"a": [0.0, -50, 0], "b": [30.0, -40, 10], "c": [-30.0, -40, 10], "d": [0.0, -45, -60]},
         np.array([[-40.0, -60, -70], [40, 0, 40]]),
     )

@@ -67,11 +67,11 @@ def test_stiffness_picture_follows_k(tmp_path):
     face, skull = cylinder_head()
     m = tissue.build_tissue_model(face, skull, cylinder_labels())
     surf = tissue.as_surface(face, "face")
-    canvas = tissue.UVCanvas.for_uv(surf.uv(), (33, 45))
+    canvas = tissue.UVCanvas.for_uv(surf.uv, (33, 45))
     img = tissue.stiffness_image(m, surf, canvas)
     # at a pixel centred on a node the interpolated image equals that node's main k / A
     k = m.node_values(m.k / m.area)
-    r, c = tissue.uv_to_pixel(surf.uv()[:, 0], surf.uv()[:, 1], canvas.extent, canvas.shape)
+    r, c = tissue.uv_to_pixel(surf.uv[:, 0], surf.uv[:, 1], canvas.extent, canvas.shape)
     on = (np.abs(r - np.round(r)) < 1e-9) & (np.abs(c - np.round(c)) < 1e-9)
     assert on.sum() >= 4
     np.testing.assert_allclose(img[np.round(r[on]).astype(int), np.round(c[on]).astype(int)],
