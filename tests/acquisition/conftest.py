@@ -2,15 +2,7 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
-for _p in (ROOT, Path(__file__).parent):  # sample_volumes (project root), _acq_helpers
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
 
 
 @pytest.fixture(scope="session")

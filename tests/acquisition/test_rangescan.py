@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _acq_helpers import analytic_head
+from support.acquisition import analytic_head
 
 from pipeline.acquisition import (
     RangeImage,

@@ -1,12 +1,7 @@
 """Fixtures shared with tests/muscles: the analytic phantom surfaces and a phantom FEM."""
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "muscles"))
 
 
 @pytest.fixture(scope="session")
@@ -16,7 +11,7 @@ def phantom_fem():
     Springs tie every skin vertex to a point 8 mm inside it along the normal;
     those of the lower face in front of the mandible move with the jaw.
     """
-    from phantom_surfaces import phantom_surfaces
+    from support.phantom_surfaces import phantom_surfaces
 
     from pipeline import facs as F
     from pipeline import fem

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from _fem_helpers import random_mesh
+from support.fem import random_mesh
 
 from pipeline import fem
 

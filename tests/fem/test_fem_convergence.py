@@ -8,7 +8,7 @@ the Aubin-Nitsche duality argument for the L2 and H1 norms):
 
 import numpy as np
 import pytest
-from _fem_helpers import clamped_dofs, error_norms, fitted_rate, simply_supported_dofs
+from support.fem import clamped_dofs, error_norms, fitted_rate, simply_supported_dofs
 
 from pipeline import fem
 

@@ -32,7 +32,7 @@ sec. 109). All tabulated values must be met within 0.5 %.
 
 import numpy as np
 import pytest
-from _fem_helpers import clamped_dofs, simply_supported_dofs
+from support.fem import clamped_dofs, simply_supported_dofs
 
 from pipeline import fem
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from _fem_helpers import clamped_dofs
+from support.fem import clamped_dofs
 
 from pipeline import fem
 from pipeline.errors import GeometryError, InputError, SolverError

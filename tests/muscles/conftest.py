@@ -1,21 +1,13 @@
-"""Fixtures: the analytic phantom's skin and bones, placed template muscles.
-
-pytest runs with --import-mode=importlib: the helper module's folder is put
-on sys.path here (as tests/fem does).
-"""
-
-import sys
-from pathlib import Path
+"""Fixtures: the analytic phantom's skin and bones (support.phantom_surfaces), placed
+template muscles."""
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
 
 
 @pytest.fixture(scope="session")
 def phantom():
     """dict: face (pipeline.model.Surface), bones (BoneSurfaces), landmarks, truth, model."""
-    from phantom_surfaces import phantom_surfaces
+    from support.phantom_surfaces import phantom_surfaces
 
     from pipeline import muscles as M
     from pipeline.model import Surface

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -149,7 +148,6 @@ def compare_file(old: Path, new: Path, roots: tuple[Path, Path], atol: float) ->
             frac = float(np.mean(np.any(x != y, axis=-1) if x.ndim == 3 else x != y))
             out.append(f"{100 * frac:.2f} % of the pixels differ")
     elif suf in (".nrrd", ".nhdr", ".mha", ".mhd", ".nii", ".gz"):
-        sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
         from pipeline.io import read_volume
 
         va, vb = read_volume(old), read_volume(new)
@@ -158,7 +156,6 @@ def compare_file(old: Path, new: Path, roots: tuple[Path, Path], atol: float) ->
         _compare_arrays({"voxels": np.asarray(va.array), "geometry": geo[0]},
                         {"voxels": np.asarray(vb.array), "geometry": geo[1]}, atol, out)
     elif suf == ".fau":
-        sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
         from pipeline.facs import AULibrary
 
         la, lb = AULibrary.load(old), AULibrary.load(new)

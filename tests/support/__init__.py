@@ -1,0 +1,3 @@
+"""Test helpers shared by the test folders (importable as ``support``: pyproject.toml puts
+``tests`` on pytest's path): analytic heads and meshes (``acquisition``, ``fem``,
+``phantom_surfaces``) and ``compare_outputs`` (two output folders by content)."""
