@@ -42,7 +42,9 @@ LPS mm unless stated:
   (4 x 4)} with ``p_ct = scale * rotation @ p_cryo + translation``, where
   ``p_cryo = cryo.index_to_world(ijk)``.
 - ``labels``, ``hu_nominal``, ``cryo_colours``, ``ct_grid``, ``cryo_grid``,
-  ``tmj_gap_mm``, ``noise_hu_sd``, ``psf_sigma_voxels``.
+  ``tmj_gap_mm``, ``noise_hu_sd``, ``psf_sigma_voxels``; ``closed_lips``: true
+  for a phantom made with ``closed_lips=True`` (the lips touch; a layer of
+  air behind them ends under the same mouth corners), absent otherwise.
 
 ``Phantom.skin_distance(points)`` and ``Phantom.bone_distance(points)`` give
 signed distances (mm, negative inside) from the same analytic fields, and

@@ -9,6 +9,11 @@ balls, smoothly united) by a soft-tissue thickness map, smoothly united
 with the soft features (nose, lips, ears, neck) and cut by the mouth slit
 and the palpebral fissures (open eyes);
 so the bone is always inside the skin and the tissue depth is controlled.
+With closed lips the mouth slit does not cut the skin: the lips meet over
+it in a faint crease, and behind them a thin layer of air (the labial
+vestibule, as in a CT of a relaxed closed mouth) runs under the lips and
+ends under the mouth corners; it is a cavity painted over the soft tissue
+like the sinuses.
 Layers below the skin are level sets of the skin distance: skin is
 ``-t_skin < d_skin < 0`` (1.2-1.9 mm), subcutaneous fat the next
 ``t_fat`` mm (about 1 mm on the nose to 8 mm on the cheeks), and muscle
@@ -28,6 +33,15 @@ from . import _sdf as S
 
 #: Joint space between condyle and fossa (and minimal skull-mandible clearance), mm.
 TMJ_GAP_MM = 3.0
+#: Closed lips: the lips' tissue in front of the air of the labial vestibule, mm (a 1 mm
+#: CT shows 3 mm between two layers of air as the closed surface of the lips).
+LIP_SEAL_MM = 3.0
+#: Closed lips: depth of the vestibule's layer of air behind the lips, mm.
+VESTIBULE_MM = 2.0
+#: The mouth slit's corners (truth cheilion, where its outline meets the skin) lie at
+#: x = +-22.2 mm; the vestibule behind closed lips ends under them, as the air of the
+#: labial vestibule does on the closed lips of vhf_head.
+MOUTH_CORNER_X_MM = 22.2
 #: Radius of the fiducial spheres, mm.
 FIDUCIAL_RADIUS_MM = 5.0
 
@@ -93,14 +107,20 @@ class HeadModel:
         ``3 * asymmetry`` mm in seeded directions.
     rng : numpy.random.Generator
         Source of the asymmetry directions.
+    closed_lips : bool
+        False (default): the mouth slit is open (cut out of the skin). True:
+        the lips touch over it (a crease where they meet) with a layer of air
+        behind them (:meth:`vestibule`); the mouth corners are the same.
     """
 
-    def __init__(self, asymmetry: float = 0.0, rng: np.random.Generator | None = None):
+    def __init__(self, asymmetry: float = 0.0, rng: np.random.Generator | None = None, *,
+                 closed_lips: bool = False):
         rng = np.random.default_rng(0) if rng is None else rng
         dirs = rng.normal(size=(4, 3))
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
         asym = 3.0 * float(asymmetry) * dirs
         self.asymmetry = float(asymmetry)
+        self.closed_lips = bool(closed_lips)
         self._build_skull(asym[3])
         self._build_mandible()
         self._build_soft(asym)
@@ -194,6 +214,12 @@ class HeadModel:
         # (wide and flat in y, so its back follows the face round to the corners: a mouth
         # 44 mm wide, the corners ~10 mm behind the lips, as in adults)
         self.mouth_slit = S.ellipsoid((0, -92, -54), (40, 12, 1.6), margin=8)
+        if self.closed_lips:
+            # where closed lips meet, a faint crease (the lip line), fading out to the corners
+            self.depth_bumps.append(b((0, -92, -54), (9.0, 1e3, 1.0), -1.2))
+        # the lateral and vertical extent of the air behind closed lips (rounded ends)
+        self.vestibule_extent = S.ellipsoid((0, -85, -54), (MOUTH_CORNER_X_MM, 40, 2.0),
+                                            margin=8)
         # open eyes: a palpebral fissure, a lens cut out of each lid down to the eye ball
         # (which stays, so the eye shows in the opening); its corners are the canthi
         self.palpebral_fissures = _pair(S.ellipsoid, _EYE_C + [-0.5, -18.0, 0.5],
@@ -279,11 +305,23 @@ class HeadModel:
         d = hull - self._sum(ev, self.depth_base, self.depth_bumps)
         items = [(p, U(6.0)) for p in self.nose]
         items += [(p, U(4.0)) for p in self.ears]
-        items += [(self.neck, U(14.0)), (self.cores[1], U(14.0)), (self.cores[0], np.minimum),
-                  (self.mouth_slit, S.subtract(0.0))]
+        items += [(self.neck, U(14.0)), (self.cores[1], U(14.0)), (self.cores[0], np.minimum)]
+        if not self.closed_lips:
+            items.append((self.mouth_slit, S.subtract(0.0)))
         items += [(p, S.subtract(0.0)) for p in self.palpebral_fissures]
         items += [(p, np.minimum) for p in self.eyes]
         return ev.fold(d, items)
+
+    def vestibule(self, ev, d_skin):
+        """Signed distance (mm) to the air behind closed lips: a layer from ``LIP_SEAL_MM``
+        to ``LIP_SEAL_MM + VESTIBULE_MM`` under the skin (``d_skin``, the skin's signed
+        distance in mm on ``ev``), as high as the mouth slit and ending under the mouth
+        corners; far away (no air) when the lips are open."""
+        if not self.closed_lips:
+            return np.broadcast_to(np.float32(S.FAR), ev.shape)
+        seal = np.float32(LIP_SEAL_MM)
+        d = np.maximum(ev(self.vestibule_extent), d_skin + seal)
+        return np.maximum(d, -(d_skin + seal + np.float32(VESTIBULE_MM)))
 
     @_memo
     def skin_thickness(self, ev):

@@ -239,7 +239,7 @@ def _posed_truth(truth: dict, pose: np.ndarray) -> dict:
 
 def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
                  spacing: float | None = None, pose: np.ndarray | None = None,
-                 progress: Progress = None) -> Phantom:
+                 closed_lips: bool = False, progress: Progress = None) -> Phantom:
     """Generate the synthetic head phantom.
 
     Parameters
@@ -262,6 +262,13 @@ def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
         holds the moved field of view, and every CT-world point of the truth
         is moved with it (the cryosection is the same; its transform onto the
         CT is composed with the pose). For tests of tilted, off-centre heads.
+    closed_lips : bool
+        False (default): the mouth is slightly open (a slit 3.2 mm high between
+        the lips). True: the lips touch, meeting in a crease about 1 mm deep,
+        and a 2 mm layer of air lies 3 mm behind them (the labial vestibule, as
+        in a CT of a closed mouth), ending under the mouth corners; the corners
+        (truth cheilion_l/_r, where the open slit ends) are the same, the
+        stomion is the deepest midline point between the lips.
     progress : callable, optional
         ``progress(fraction, message)``.
     overwrite : bool
@@ -272,6 +279,8 @@ def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
     Phantom
     """
     _check_args(size, seed, asymmetry, spacing)
+    if not isinstance(closed_lips, (bool, np.bool_)):
+        raise InputError(f"closed_lips must be True or False; got {closed_lips!r}")
     seed = int(seed)
     asymmetry = float(asymmetry)
     h = float(SIZES[size]["ct_spacing"] if spacing is None else spacing)
@@ -281,9 +290,11 @@ def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
         if progress is not None:
             progress(float(f), msg)
 
-    model = HeadModel(asymmetry, np.random.default_rng([seed, 3]))
+    model = HeadModel(asymmetry, np.random.default_rng([seed, 3]), closed_lips=closed_lips)
     rng = np.random.default_rng([seed, 1])
     meta = {"source": "facefem phantom", "seed": seed, "size": size, "asymmetry": asymmetry}
+    if closed_lips:
+        meta["closed_lips"] = True
 
     # -- CT and labels ------------------------------------------------------
     shape, origin = _grid(h)
@@ -373,6 +384,8 @@ def make_phantom(size: str = "small", *, seed: int = 0, asymmetry: float = 0.0,
         "noise_hu_sd": _NOISE_HU,
         "psf_sigma_voxels": _PSF_VOXELS,
     }
+    if closed_lips:
+        truth["closed_lips"] = True
     if pose is not None:
         truth = _posed_truth(truth, pose)
     report(1.0, "done")
@@ -384,7 +397,7 @@ _TRUTH_CACHE: dict = {}
 
 def _anatomy_truth(model: HeadModel, seed):
     """Landmarks and muscles; they depend on the anatomy only, so they are cached."""
-    key = (model.asymmetry, seed)
+    key = (model.asymmetry, seed, model.closed_lips)
     if key not in _TRUTH_CACHE:
         if len(_TRUTH_CACHE) > 8:
             _TRUTH_CACHE.clear()

@@ -93,11 +93,15 @@ def regions(model: HeadModel, ev, h, *, want_hu=True, want_rgb=True):
     hu_s, rgb_s = bone_values(d_skull)
     hu_m, rgb_m = bone_values(m)
     L = LABELS
+    # closed lips: the air behind them, painted over the soft tissue as the cavities are
+    vest = ([("vestibule", L["air"], model.vestibule(ev, d_skin), HU["air"], RGB["cavity"])]
+            if model.closed_lips else [])
     return [
         ("skin", L["skin"], d_skin, HU["skin"], RGB["skin"]),
         ("fat", L["fat"], d_fat, HU["fat"], RGB["fat"]),
         ("muscle", L["muscle"], d_muscle, HU["muscle"], RGB["muscle"]),
         ("cavity", L["air"], d_cav, HU["air"], RGB["cavity"]),
+        *vest,
         ("orbital_fat", L["fat"], d_orbit, HU["fat"], RGB["fat"]),
         ("eye", L["soft"], d_eye, HU["eye"], RGB["eye"]),
         ("skull", L["bone"], d_skull, hu_s, rgb_s),

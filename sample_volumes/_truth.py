@@ -161,6 +161,10 @@ def landmarks(model: HeadModel) -> dict[str, list[float]]:
     out["subnasale"] = _extreme(zs, ys, -46.0, out["pronasale"][2], False)
     out["labrale_superius"] = _extreme(zs, ys, -52.0, out["subnasale"][2], True)
     out["labrale_inferius"] = _extreme(zs, ys, -70.0, -56.0, True)
+    if model.closed_lips:
+        # closed lips: the midpoint of the lip line, the deepest profile point between them
+        out["stomion"] = _extreme(zs, ys, out["labrale_inferius"][2],
+                                  out["labrale_superius"][2], False)
     out["pogonion"] = _extreme(zs, ys, -100.0, -75.0, True)
     # menton: lowest skin point of the chin on the midline (rays along +z)
     yv = np.arange(-92.0, -70.0, 0.25)

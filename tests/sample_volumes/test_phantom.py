@@ -70,7 +70,8 @@ def test_same_seed_same_phantom_other_seed_other_noise(small):
 @pytest.mark.parametrize(
     "kwargs, word",
     [({"size": "medium"}, "medium"), ({"seed": -1}, "-1"), ({"seed": 1.5}, "1.5"),
-     ({"asymmetry": 2.0}, "2.0"), ({"spacing": 0.1}, "0.1")],
+     ({"asymmetry": 2.0}, "2.0"), ({"spacing": 0.1}, "0.1"),
+     ({"closed_lips": "yes"}, "closed_lips")],
 )
 def test_bad_arguments_are_named(kwargs, word):
     with pytest.raises(InputError, match=word):
@@ -453,6 +454,77 @@ def test_progress_is_reported_in_order():
     assert isinstance(ph, Phantom) and ph.ct.spacing == (6.0, 6.0, 6.0)
     fr = [f for f, _ in seen]
     assert fr[0] == 0.0 and fr[-1] == 1.0 and fr == sorted(fr)
+
+
+# -- closed lips -------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def closed():
+    """The small phantom with closed lips (the same anatomy otherwise)."""
+    return make_phantom("small", seed=0, closed_lips=True)
+
+
+def _first_tissue_y(ph, x, z, y0=-115.0, y1=-70.0, step=0.02):
+    """y of the first tissue met coming from the front (-y) at (x, z), mm."""
+    ys = np.arange(y0, y1, step)
+    pts = np.stack([np.full_like(ys, x), ys, np.full_like(ys, z)], axis=1)
+    return ys[np.argmax(ph.skin_distance(pts) < 0)]
+
+
+def test_closed_lips_keep_the_mouth_corners_and_close_the_fissure(small, closed):
+    t_open, t_closed = small.truth["landmarks"], closed.truth["landmarks"]
+    assert closed.truth["closed_lips"] is True and "closed_lips" not in small.truth
+    assert closed.ct.metadata["closed_lips"] is True
+    for name in ("cheilion_l", "cheilion_r"):  # the lips meet where the open slit ends
+        assert np.linalg.norm(np.subtract(t_closed[name], t_open[name])) < 0.1, name
+    # everything away from the mouth is the same head
+    for name in ("nasion", "pronasale", "pogonion", "exocanthion_l"):
+        assert np.linalg.norm(np.subtract(t_closed[name], t_open[name])) < 1e-6, name
+    z_mouth = t_open["cheilion_l"][2]
+
+    def groove(ph, x):  # how much deeper the first tissue lies at the lip line than 3 mm off it
+        return _first_tissue_y(ph, x, z_mouth) - 0.5 * (
+            _first_tissue_y(ph, x, z_mouth + 3.0) + _first_tissue_y(ph, x, z_mouth - 3.0))
+
+    for x in (0.0, 10.0, -15.0):
+        assert groove(small, x) > 5.0  # the open slit
+        assert 0.0 < groove(closed, x) < 1.5  # a faint crease where closed lips meet
+    # the stomion is the midpoint of that crease: the deepest midline point between the lips
+    st = np.asarray(t_closed["stomion"])
+    assert t_closed["labrale_inferius"][2] < st[2] < t_closed["labrale_superius"][2]
+    assert abs(st[2] - z_mouth) < 1.0
+    assert st[1] == pytest.approx(_first_tissue_y(closed, 0.0, st[2]), abs=0.05)
+
+
+def _labels_1mm(ph, pts):
+    """Labels of the analytic anatomy at points, as a 1 mm CT grid would paint them (the
+    skin distance normalised with 1 mm differences; the small phantom's own are 3 mm)."""
+    from sample_volumes import _sdf
+    from sample_volumes._render import paint
+
+    return paint(ph.model, _sdf.PointEvaluator(pts, cull=True), 1.0, want_hu=False)[0]
+
+
+def test_closed_lips_hold_air_behind_them_that_ends_under_the_corners(closed):
+    t = closed.truth["landmarks"]
+    z_mouth = t["cheilion_l"][2]
+    # in the mouth's mid-plane: behind the skin, 3 mm of lip, then up to 2 mm of air
+    for x in (0.0, 12.0, -12.0):
+        y_skin = _first_tissue_y(closed, x, z_mouth)
+        ys = y_skin + np.arange(0.1, 8.0, 0.1)
+        pts = np.stack([np.full_like(ys, x), ys, np.full_like(ys, z_mouth)], axis=1)
+        air = np.flatnonzero(_labels_1mm(closed, pts) == LABELS["air"])
+        assert air.size, x
+        # the lips' seal in front of the air (3 mm along the normal, a little more along -y)
+        assert 2.5 <= ys[air[0]] - y_skin <= 4.5, (x, ys[air[0]] - y_skin)
+        assert 1.0 <= ys[air[-1]] - ys[air[0]] <= 3.0  # 2 mm, less behind the crease
+    # the air ends under the mouth corners: its lateral extent in the mid-plane
+    xs, ys = np.meshgrid(np.arange(0.0, 30.0, 0.1), np.arange(-95.0, -70.0, 0.1), indexing="ij")
+    for name, sgn in (("cheilion_l", 1.0), ("cheilion_r", -1.0)):
+        pts = np.stack([sgn * xs.ravel(), ys.ravel(), np.full(xs.size, z_mouth)], axis=1)
+        inside = closed.skin_distance(pts) < 0
+        air = inside & (_labels_1mm(closed, pts) == LABELS["air"])
+        x_end = sgn * pts[air, 0].max() if sgn > 0 else sgn * pts[air, 0].min()
+        assert abs(x_end - abs(t[name][0])) < 0.5, (name, x_end)
 
 
 # -- the full-size phantom ---------------------------------------------------------
