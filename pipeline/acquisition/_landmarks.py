@@ -30,6 +30,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from ..io import Volume
+from ._closed_mouth import closed_mouth_corners, vestibule_air
 from ._face import FaceGrid
 
 __all__ = ["LANDMARK_NAMES", "detect_landmarks"]
@@ -135,8 +137,24 @@ def _menton(mid: np.ndarray, z: np.ndarray, k_pg: int, dz: float) -> tuple[float
     return float(max(z_me, z[k_next])), float(rc)
 
 
+def _fissure_depth(r: np.ndarray, k_st: int, dz: float) -> np.ndarray | None:
+    """Depth (mm) of the lip fissure in each column of the range image ``r``: the groove
+    below the mean of the range 3 mm above and below, deepest within 2 mm of the stomion's
+    row ``k_st`` (so that a lip line a little off the horizontal, a head scanned a degree
+    rolled, is followed to its ends), smoothed over three columns; None when the stomion
+    lies within 3 mm of the grid's top or bottom."""
+    h = max(1, int(round(3.0 / dz)))
+    if not h <= k_st < r.shape[0] - h:
+        return None
+    w = int(round(2.0 / dz))
+    ks = range(max(h, k_st - w), min(r.shape[0] - h, k_st + w + 1))
+    groove = np.max([0.5 * (r[k - h] + r[k + h]) - r[k] for k in ks], axis=0)
+    return ndimage.uniform_filter1d(groove, 3)
+
+
 def detect_landmarks(
     grid: FaceGrid, *, prominence_mm: float = 0.8, fissure_depth_mm: float = 2.5,
+    lip_fissure_mm: float = 2.0, ct: Volume | None = None,
     warn: list | None = None, certainty: dict | None = None,
 ) -> dict[str, list[float]]:
     """Detect facial landmarks on a face grid.
@@ -150,6 +168,16 @@ def detect_landmarks(
     fissure_depth_mm : float
         Least depth of an open palpebral fissure below the lids (see
         :func:`_eye_corners`); shallower grooves (closed eyes) give no canthi.
+    lip_fissure_mm : float
+        Least depth (mm) of the lip fissure at the stomion (:func:`_fissure_depth`)
+        for the lips to count as open, their corners being the fissure's ends;
+        shallower, the lips are closed and their corners come from the air
+        behind them in ``ct`` (:mod:`._closed_mouth`). Open mouths measure
+        4-12 mm (the phantom, headsq), vhf_head's closed lips 0.6 mm.
+    ct : Volume, optional
+        The scalar volume the face was scanned from (or registered onto) in
+        which air is darker than tissue, world mm: the CT. Without it closed
+        lips give no mouth corners (a warning says why).
     warn : list, optional
         Names of landmarks that could not be found, or were found implausible
         (see :func:`_check_plausible`) and dropped, are reported here.
@@ -243,8 +271,37 @@ def detect_landmarks(
         return min(p[m + 1 : m + h10 + 1].max(initial=p[m]),
                    p[max(0, m - h10) : m].max(initial=p[m])) - p[m]
 
+    vest, vest_why = None, "no CT was given to find the air behind them"
     if cand_st:
         k_st = max(cand_st, key=depth)
+        fis = _fissure_depth(r, k_st, dz)
+        if fis is not None and fis[j0] < lip_fissure_mm:
+            # closed lips: the air of the labial vestibule lies behind the lip line, and the
+            # stomion is the groove in front of it (the deepest may be the mentolabial sulcus)
+            k_near = None
+            if ct is not None:
+                zc = [float(z[m]) for m in cand_st]
+                vest, vest_why = vestibule_air(grid, ct, min(zc) - 8.0, max(zc) + 6.0)
+            if vest is not None:
+                lo_v, hi_v = vest.z_mid
+
+                def off(m: int) -> float:
+                    return max(lo_v - float(z[m]), float(z[m]) - hi_v, 0.0)
+
+                k_near = min(cand_st, key=off)
+                if off(k_near) > 6.0:  # that air is not behind the lips
+                    k_near, vest = None, None
+                    vest_why = ("the air found behind the face lies more than 6 mm from every "
+                                "groove of its profile")
+            if k_near is None:
+                certainty["stomion"] = (
+                    f"low: the lips look closed (a groove {max(fis[j0], 0.0):.1f} mm deep) and "
+                    + ("no air behind them" if ct is not None else "without the CT nothing")
+                    + " marks it as the lip line: it may be the mentolabial sulcus")
+            elif k_near != k_st:
+                k_st = k_near
+                certainty["stomion"] = ("low: closed lips; the groove in front of the air "
+                                        "behind them, not the deepest one")
         found_idx["stomion"] = k_st
 
         def walk(k: int, step: int, rising: bool) -> int:
@@ -336,17 +393,24 @@ def detect_landmarks(
             zz, rr = me
             out["menton"] = [float(c) for c in grid.at(rr, th[j0], zz)]
     # mouth corners: lateral ends of the fissure (a groove in z) at the stomion level
+    closed = False
     if "stomion" in found_idx:
         k_st = found_idx["stomion"]
-        h = max(1, int(round(3.0 / dz)))
-        if h <= k_st < len(z) - h:
-            # the fissure's depth in each column: deepest within 2 mm of the stomion's
-            # height, so that a lip line a little off the horizontal (a head scanned a
-            # degree rolled) is followed to its ends
-            w = int(round(2.0 / dz))
-            ks = range(max(h, k_st - w), min(len(z) - h, k_st + w + 1))
-            groove = np.max([0.5 * (r[k - h] + r[k + h]) - r[k] for k in ks], axis=0)
-            groove = ndimage.uniform_filter1d(groove, 3)
+        groove = _fissure_depth(r, k_st, dz)
+        if groove is not None and groove[j0] < lip_fissure_mm:
+            # closed lips: the corners in front of the ends of the air behind them (looked
+            # for with the stomion above: the fissure there was as shallow)
+            closed = True
+            if vest is None:
+                warn.append(f"mouth corners not detected: the lips are closed (the fissure at the "
+                            f"stomion is {max(groove[j0], 0.0):.1f} mm deep, an open one "
+                            f"{lip_fissure_mm:g} mm or more) and {vest_why}; give them in a "
+                            "landmark file")
+            else:
+                corners, why = closed_mouth_corners(grid, vest, k_st)
+                out.update(corners)
+                warn.extend(why)
+        elif groove is not None:
             thr = 0.1 * max(groove[j0], prominence_mm)  # the fissure ends where it is 10% as deep
             for name, sgn in (("cheilion_l", 1), ("cheilion_r", -1)):
                 j = j0
@@ -375,6 +439,11 @@ def detect_landmarks(
     if why:
         warn.append(why)
     _check_plausible(out, grid, warn, certainty)
+    if closed:
+        for name in ("cheilion_l", "cheilion_r"):
+            if name in out:
+                certainty[name] = ("low: closed lips; on the skin in front of the lateral end of "
+                                   "the air in the labial vestibule")
     if cut_run is not None:
         certainty["pronasale"] = "low: the nose tip is cut by the field of view"
     for name in LANDMARK_NAMES:
@@ -396,9 +465,8 @@ def _check_plausible(out: dict, grid: FaceGrid, warn: list, certainty: dict) -> 
     - the profile landmarks must run downwards in the anatomical order;
     - the mouth must be 30-75 mm wide (adult cheilion-cheilion width is about
       45-55 mm, Farkas 1994) with its corners mirrored about the stomion within
-      30 % of the width (at least 8 mm): closed lips whose fissure the range
-      image cannot see give corners at the ends of a short shallow groove,
-      which is no mouth corner;
+      30 % of the width (at least 8 mm): the ends of a short groove, or of air
+      behind closed lips that stops short of the corners, are no mouth corners;
     - the nose tip must be the most anterior midline point between the nasion
       and the stomion (within 2 mm).
     """
@@ -426,8 +494,7 @@ def _check_plausible(out: dict, grid: FaceGrid, warn: list, certainty: dict) -> 
             warn.append(
                 f"landmarks cheilion_l, cheilion_r are implausible: mouth {width:.0f} mm wide, "
                 f"corners {lat_l:+.0f} / {lat_r:+.0f} mm from the midline (expected 30-75 mm, "
-                "mirrored within 30 %; closed lips leave no fissure at CT resolution); not "
-                "used: give them in a landmark file")
+                "mirrored within 30 %); not used: give them in a landmark file")
             del out["cheilion_l"], out["cheilion_r"]
     elif "cheilion_l" in out or "cheilion_r" in out:
         one = "cheilion_l" if "cheilion_l" in out else "cheilion_r"

@@ -281,7 +281,7 @@ def run_acquisition(
     report(0.5, "face surface and landmarks")
     t = time.perf_counter()
     lw: list[str] = []
-    full = face_surface(scan, landmarks=landmarks, warn=lw)
+    full = face_surface(scan, landmarks=landmarks, warn=lw, ct=ct)
     warns += [f"landmarks: {w}" for w in lw]
     timings["face_surface_and_landmarks"] = time.perf_counter() - t
 
@@ -554,10 +554,12 @@ def rangescan_command(
     """``facefem rangescan VOLUME [--rays N --landmarks L --vertices N] -o DIR``:
     range.vti, range.png, face_full.vtp and (unless vertices is None) face.vtp."""
     out = _check_out_dir(out_dir, [volume_path, landmarks_path])
-    scan = range_scan(_read(volume_path, regularize=regularize_slices),
-                      params=RangeScanParameters(n_theta=int(n_theta)))
+    vol = _read(volume_path, regularize=regularize_slices)
+    scan = range_scan(vol, params=RangeScanParameters(n_theta=int(n_theta)))
     lms = read_points(landmarks_path) if landmarks_path is not None else None
-    full = face_surface(scan, landmarks=lms, warn=scan.warnings)
+    # a scalar volume is the CT whose air behind closed lips gives their corners
+    full = face_surface(scan, landmarks=lms, warn=scan.warnings,
+                        ct=vol if vol.n_channels == 1 else None)
     write_range_image(scan, out)
     full.write(out / "face_full.vtp")
     if target_vertices is not None:

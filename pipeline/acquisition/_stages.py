@@ -527,11 +527,14 @@ def face_surface(
     *,
     landmarks: dict[str, Any] | None = None,
     warn: list | None = None,
+    ct: Volume | None = None,
 ) -> SurfaceMesh:
     """Full-resolution face mesh with (u, v) and landmarks.
 
-    Landmarks are detected on the range image; entries of ``landmarks``
-    (name -> [x, y, z] mm) replace or add to them ("source": "file").
+    Landmarks are detected on the range image (and, for the corners of closed
+    lips, in ``ct``: the scalar CT of the same head, see
+    :func:`detect_landmarks`); entries of ``landmarks`` (name -> [x, y, z] mm)
+    replace or add to them ("source": "file").
 
     Point data: see :func:`grid_mesh`, plus ``landmark_id`` (int32, the index
     in :data:`LANDMARK_NAMES` of the landmark at the nearest vertex, -1
@@ -539,10 +542,14 @@ def face_surface(
     data). Field data ``landmarks``: name -> {"position", "vertex", "id",
     "source", "distance_to_surface_mm"}.
     """
+    if ct is not None and (not isinstance(ct, Volume) or ct.n_channels != 1):
+        raise InputError("ct must be a scalar pipeline.io.Volume (the CT of the scanned head); "
+                         f"got {type(ct).__name__}"
+                         + (f" with {ct.n_channels} channels" if isinstance(ct, Volume) else ""))
     warn = [] if warn is None else warn
     mesh = grid_mesh(scan.grid)
     sure: dict[str, str] = {}
-    found = detect_landmarks(scan.grid, warn=warn, certainty=sure)
+    found = detect_landmarks(scan.grid, ct=ct, warn=warn, certainty=sure)
     source = {k: "auto" for k in found}
     for k, p in (landmarks or {}).items():
         arr = np.asarray(p, float)
@@ -553,7 +560,8 @@ def face_surface(
         sure[k] = "given"
     if landmarks:
         warn[:] = [w for w in warn if not any(f"landmark {k} not" in w for k in landmarks)
-                   and not ("cheilion_l, cheilion_r are implausible" in w
+                   and not (("cheilion_l, cheilion_r are implausible" in w
+                             or w.startswith("mouth corners not detected"))
                             and {"cheilion_l", "cheilion_r"} <= set(landmarks))]
     names = list(LANDMARK_NAMES) + sorted(k for k in found if k not in LANDMARK_NAMES)
     ids = np.full(mesh.n_points, -1, np.int32)

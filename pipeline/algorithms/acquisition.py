@@ -165,10 +165,12 @@ class RangeScanFilter(_ImageToX):
             reduce_face,
         )
 
-        scan = range_scan(self._input_volume(in_info),
-                          params=RangeScanParameters(n_theta=self._rays))
+        vol = self._input_volume(in_info)
+        scan = range_scan(vol, params=RangeScanParameters(n_theta=self._rays))
         lms = read_points(self._landmarks) if self._landmarks else None
-        mesh = face_surface(scan, landmarks=lms, warn=scan.warnings)
+        # a scalar volume is the CT whose air behind closed lips gives their corners
+        mesh = face_surface(scan, landmarks=lms, warn=scan.warnings,
+                            ct=vol if vol.n_channels == 1 else None)
         if self._target > 0:
             mesh, _ = reduce_face(scan, mesh, self._target)
         mesh.field_data["range_scan"] = scan.summary()
