@@ -1,8 +1,9 @@
 """The Visible Human Female's head (real 1 mm CT, vertex to shoulders) through the whole chain.
 
-One acquisition that stops for want of landmarks and one whole run per session, shared
-by the tests here. The hand-placed reference landmarks and the pictures they were read
-from are in ``tests/data/vhf_head/`` (see ``landmarks_reference.json`` for how).
+One whole run per session without a landmark file, shared by the tests here: its lips
+are closed, and the mouth corners come from the air behind them. The hand-placed
+reference landmarks and the pictures they were read from are in ``tests/data/vhf_head/``
+(see ``landmarks_reference.json`` for how).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ DATA = Path(__file__).resolve().parents[1] / "data" / "vhf_head"
 REFERENCE = json.loads((DATA / "landmarks_reference.json").read_text())["landmarks"]
 PROFILE = ("glabella", "nasion", "pronasale", "subnasale", "labrale_superius", "stomion",
            "labrale_inferius", "pogonion", "menton")
+CORNERS = ("cheilion_l", "cheilion_r")
 
 
 @pytest.fixture(scope="session")
@@ -32,34 +34,36 @@ def vhf_path() -> Path:
 
 @pytest.fixture(scope="session")
 def vhf_runs(vhf_path, tmp_path_factory):
-    """(stopped, model, log): a run without a landmark file, which must stop after the
-    acquisition, and the whole run with the hand-placed mouth corners (closed lips)."""
+    """The whole run without a landmark file: {"model": folder, "proc": the finished
+    process, "log": what it printed}."""
     import subprocess
     import sys
 
-    base = tmp_path_factory.mktemp("vhf")
-    stopped = base / "no_landmarks"
-    cmd = [sys.executable, "-m", "pipeline.cli", "run", str(vhf_path)]
-    first = subprocess.run(cmd + ["-o", str(stopped)], capture_output=True, text=True,
-                           timeout=900)
-    corners = base / "mouth_corners.json"
-    corners.write_text(json.dumps({k: REFERENCE[k] for k in ("cheilion_l", "cheilion_r")}))
-    model = base / "model"
-    second = subprocess.run(cmd + ["--landmarks", str(corners), "-o", str(model)],
-                            capture_output=True, text=True, timeout=900)
-    assert second.returncode == 0, second.stderr[-2000:]
-    return {"stopped": (stopped, first), "model": model, "log": second.stdout + second.stderr}
+    model = tmp_path_factory.mktemp("vhf") / "model"
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "run", str(vhf_path),
+                           "-o", str(model)], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return {"model": model, "proc": proc, "log": proc.stdout + proc.stderr}
 
 
 @pytest.mark.slow
-def test_without_mouth_corners_the_run_stops_after_the_acquisition(vhf_runs):
-    stopped, proc = vhf_runs["stopped"]
-    assert proc.returncode == 2
-    lines = [ln for ln in proc.stderr.splitlines() if "error" in ln]
-    assert len(lines) == 1 and "Traceback" not in proc.stderr
-    assert "cheilion_l" in lines[0] and "cheilion_r" in lines[0] and "--landmarks" in lines[0]
-    # stopped where it happened: the acquisition is there, the tissue stage never ran
-    assert (stopped / "face.vtp").is_file() and not (stopped / "springs.vtp").exists()
+def test_without_a_landmark_file_the_run_completes_with_automatic_mouth_corners(vhf_runs):
+    proc = vhf_runs["proc"]
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    model = vhf_runs["model"]
+    assert (model / "springs.vtp").is_file() and (model / "au_library.fau").is_file()
+    acq = json.loads((model / "acquisition.json").read_text())
+    lms = acq["landmarks"]
+    # closed lips: the corners on the skin in front of the ends of the vestibule's air,
+    # as the reference was placed; marked less sure than a fissure's ends
+    for name in CORNERS:
+        err = float(np.linalg.norm(np.subtract(lms[name]["position"], REFERENCE[name])))
+        assert err < 3.0, (name, err)
+        assert lms[name]["source"] == "auto"
+        assert lms[name]["certainty"].startswith("low: closed lips")
+    assert not any("implausible" in w or "mouth corners not detected" in w
+                   for w in acq["warnings"])
 
 
 @pytest.mark.slow
@@ -94,12 +98,6 @@ def test_automatic_landmarks_lie_within_3_mm_of_the_hand_placed_ones(vhf_runs):
     # the nose tip is cut by the field of view: said, and the landmark marked less sure
     assert lms["pronasale"]["certainty"].startswith("low")
     assert any("nose tip is cut" in w for w in acq["warnings"])
-    # closed lips: without a landmark file the detector's corners were implausible, said
-    # so, and were not used; with the file, the given ones are
-    first = json.loads((vhf_runs["stopped"][0] / "acquisition.json").read_text())
-    assert any("cheilion_l, cheilion_r are implausible" in w for w in first["warnings"])
-    assert "cheilion_l" not in first["landmarks"]
-    assert lms["cheilion_l"]["source"] == "file"
     assert not any("implausible" in w for w in acq["warnings"])
 
 
@@ -150,8 +148,7 @@ def test_no_identity_tag_of_the_headers_reaches_any_output(vhf_runs, vhf_path):
     tags = [str(ds.get(k, "")).strip() for k in ("PatientName", "PatientID", "PatientBirthDate")]
     tags = [t for t in tags if len(t) >= 3]
     assert len(tags) == 3, "the headers hold placeholder identity tags to look for"
-    folders = [vhf_runs["model"], vhf_runs["stopped"][0]]
-    files = [f for d in folders for f in d.rglob("*") if f.is_file()]
+    files = [f for f in vhf_runs["model"].rglob("*") if f.is_file()]
     assert len(files) > 15
     # long tags cannot occur by chance in compressed bytes: every byte of every file
     long = [t.encode() for t in tags if len(t) >= 8]
@@ -171,7 +168,7 @@ def test_no_identity_tag_of_the_headers_reaches_any_output(vhf_runs, vhf_path):
         for t in tags:
             assert t not in text and t.replace("^", " ") not in text, (f.name, t)
     for t in tags:
-        assert t not in vhf_runs["log"] and t not in vhf_runs["stopped"][1].stderr
+        assert t not in vhf_runs["log"]
 
 
 def _vtk_strings(path: Path) -> str:
