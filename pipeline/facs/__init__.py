@@ -17,10 +17,10 @@ Seed paper sec. 3.2 (FACS), 5 (precomputed facial actions, eq. 20-23) and 6
 """
 
 from ._actions import EMOTIONS, FACS, ActionUnit, Emotion, load_facs, parse_weight_args
-from ._build import JawModel, build_au_library, rotation_about_axis, unit_forces
+from ._build import JawModel, build_au_library, unit_forces
 from ._library import MAGIC, AULibrary
 from ._run import LIBRARY_FILE, express, landmark_table, run_au_library
 
 __all__ = ["EMOTIONS", "FACS", "LIBRARY_FILE", "MAGIC", "AULibrary", "ActionUnit", "Emotion",
            "JawModel", "build_au_library", "express", "landmark_table", "load_facs",
-           "parse_weight_args", "rotation_about_axis", "run_au_library", "unit_forces"]
+           "parse_weight_args", "run_au_library", "unit_forces"]

@@ -14,25 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..geometry import RigidTransform
 from ._actions import EMOTIONS, FACS, load_facs
 from ._library import AULibrary
 
-__all__ = ["JawModel", "unit_forces", "build_au_library", "rotation_about_axis"]
-
-
-def rotation_about_axis(axis_point, axis_dir, angle_deg: float, points) -> np.ndarray:
-    """Displacements (P, 3) of ``points`` rotated by ``angle_deg`` about an axis (Rodrigues).
-
-    Positive angles about the +x-pointing condylar axis open the mouth (the
-    chin moves down and back in LPS).
-    """
-    k = np.asarray(axis_dir, dtype=np.float64)
-    k = k / np.linalg.norm(k)
-    a = np.radians(angle_deg)
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    r = np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * kx @ kx
-    p = np.asarray(points, dtype=np.float64) - axis_point
-    return p @ r.T - p
+__all__ = ["JawModel", "unit_forces", "build_au_library"]
 
 
 @dataclass(frozen=True)
@@ -63,7 +49,14 @@ class JawModel:
                    np.asarray(axis_point, float), np.asarray(axis_dir, float))
 
     def anchor_displacements(self, angle_deg: float) -> np.ndarray:
-        d = rotation_about_axis(self.axis_point, self.axis_dir, angle_deg, self.anchors)
+        """(S, 3) displacements of the anchors, mm, for a jaw opening of ``angle_deg``.
+
+        The mandible's anchors rotate about the hinge axis by the right-hand rule
+        about ``axis_dir`` (positive about the +x-pointing axis opens the mouth: the
+        chin moves down and back in LPS); the others stay.
+        """
+        tr = RigidTransform.about_line(self.axis_point, self.axis_dir, angle_deg)
+        d = tr.displacement(self.anchors)
         d[~np.asarray(self.on_mandible, bool)] = 0.0
         return d
 

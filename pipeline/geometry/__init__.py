@@ -1,5 +1,5 @@
-"""Geometry shared by the stages: half-spaces and cut regions, triangle-mesh normals and
-areas (more to come: closest points, rigid transforms)."""
+"""Geometry shared by the stages, each helper once: half-spaces and cut regions, triangle-mesh
+normals and areas, rigid transforms and the rotation about an axis."""
 
 from ._cuts import (
     Cut,
@@ -11,6 +11,8 @@ from ._cuts import (
     suggest,
 )
 from ._normals import triangle_cross, vertex_areas, vertex_normals
+from ._rigid import RigidTransform, check_rigid, rotation_about_axis
 
-__all__ = ["Cut", "HalfSpace", "cut_from_spec", "cuts_from_specs", "resolve_direction",
-           "resolve_point", "suggest", "triangle_cross", "vertex_areas", "vertex_normals"]
+__all__ = ["Cut", "HalfSpace", "RigidTransform", "check_rigid", "cut_from_spec",
+           "cuts_from_specs", "resolve_direction", "resolve_point", "rotation_about_axis",
+           "suggest", "triangle_cross", "vertex_areas", "vertex_normals"]

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ._checks import vec3
 
 __all__ = ["HalfSpace", "Cut", "resolve_point", "resolve_direction", "cut_from_spec",
            "cuts_from_specs", "suggest"]
@@ -116,8 +117,8 @@ def resolve_point(spec: Any, refs: Mapping[str, np.ndarray], *, what: str) -> np
         else:
             raise InputError(f"{what}: needs 'landmark' or 'between'")
         off = spec.get("offset_mm", (0.0, 0.0, 0.0))
-        return pt + _vec(off, f"{what}.offset_mm")
-    return _vec(spec, what)
+        return pt + vec3(off, f"{what}.offset_mm")
+    return vec3(spec, what)
 
 
 def resolve_direction(spec: Any, refs: Mapping[str, np.ndarray], *, what: str) -> np.ndarray:
@@ -130,20 +131,10 @@ def resolve_direction(spec: Any, refs: Mapping[str, np.ndarray], *, what: str) -
         b = resolve_point({"landmark": spec["to"]}, refs, what=what)
         d = b - a
     else:
-        d = _vec(spec, what)
+        d = vec3(spec, what)
     if np.linalg.norm(d) < 1e-9:
         raise InputError(f"{what}: direction must be non-zero, got {spec!r}")
     return d / np.linalg.norm(d)
-
-
-def _vec(value: Any, what: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be 3 numbers, got {value!r}") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise InputError(f"{what} must be 3 finite numbers, got {value!r}")
-    return arr
 
 
 def cut_from_spec(name: str, spec: Mapping[str, Any], refs: Mapping[str, np.ndarray]) -> Cut:

@@ -3,7 +3,7 @@
 The skull surface is cut by planes into named bone segments
 (:func:`cut_skull`; presets Le Fort I, bilateral sagittal split,
 genioplasty in ``data/cuts.toml``, placed relative to landmarks), each
-segment is moved by a rigid transform (:class:`RigidTransform`), every
+segment is moved by a rigid transform (:class:`pipeline.geometry.RigidTransform`), every
 tissue spring whose anchor lies on a moved segment gets the target
 displacement of that motion, and the FEM gives the post-operative face
 (:func:`simulate_surgery`). A plan is a TOML/JSON file of cuts and moves
@@ -44,7 +44,6 @@ from ._plan import (
     parse_plan,
     realise_plan,
 )
-from ._rigid import RigidTransform, check_rigid, rotation_about_axis
 from ._run import load_model, run_surgery
 from ._segments import (
     BASE_SEGMENTS,
@@ -75,12 +74,12 @@ from ._simulate import (
 
 __all__ = [
     "BASE_SEGMENTS", "BONY_LANDMARKS", "Cut", "DEMO_PLANS", "FaceModel", "FaceSolver", "HalfSpace",
-    "LIMITS", "Move", "PLAN_PRESETS", "RATIO_PAIRS", "RealisedPlan", "RigidTransform",
-    "SMILE_MUSCLES", "SkullSegments", "SoftTissue", "SurgeryPlan", "SurgeryResult", "check_rigid",
+    "LIMITS", "Move", "PLAN_PRESETS", "RATIO_PAIRS", "RealisedPlan",
+    "SMILE_MUSCLES", "SkullSegments", "SoftTissue", "SurgeryPlan", "SurgeryResult",
     "cut_skull", "expression_displacement", "hinge_transform", "jaw_rotation",
     "jaw_rotation_anchor_displacements", "landmark_table_csv", "load_cut_presets", "load_model",
     "load_plan", "move_muscles", "parse_plan", "preset_cuts", "realise_plan", "reference_points",
-    "rotation_about_axis", "run_surgery", "run_surgery_demo", "segment_collisions",
+    "run_surgery", "run_surgery_demo", "segment_collisions",
     "segment_labels", "simulate_surgery", "spring_displacements", "write_profile_png",
     "write_surgery_outputs",
 ]

@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import FormatError, InputError, ReadError
-from ._rigid import RigidTransform
+from ..geometry import RigidTransform
 from ._segments import (
     SkullSegments,
     cut_skull,

@@ -57,8 +57,8 @@ import numpy as np
 
 from .. import geometry
 from ..errors import GeometryError, InputError
+from ..geometry import RigidTransform
 from ._plan import LIMITS, RealisedPlan, SurgeryPlan, hinge_transform, realise_plan
-from ._rigid import RigidTransform
 from ._segments import BASE_SEGMENTS, SkullSegments
 
 __all__ = ["FaceModel", "SoftTissue", "SurgeryResult", "FaceSolver", "simulate_surgery",

@@ -5,8 +5,8 @@ import pytest
 
 from pipeline import fem
 from pipeline.errors import InputError
+from pipeline.geometry import RigidTransform
 from pipeline.surgery import (
-    RigidTransform,
     jaw_rotation_anchor_displacements,
     load_plan,
     parse_plan,

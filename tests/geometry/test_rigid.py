@@ -1,15 +1,43 @@
 """Rigid transforms: analytic rotations, composition, inverse, rigidity checks."""
 
+from __future__ import annotations
+
 import numpy as np
 import pytest
 
 from pipeline.errors import InputError
-from pipeline.surgery import RigidTransform, rotation_about_axis
+from pipeline.geometry import RigidTransform, rotation_about_axis
 
 
-def test_rotation_about_z_maps_x_to_y():
-    r = rotation_about_axis([0, 0, 1], 90.0)
+def test_rotation_about_z_by_90_degrees_is_the_analytic_matrix():
+    r = rotation_about_axis([0, 0, 3.0], 90.0)  # any length of the axis
+    np.testing.assert_allclose(r, [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
     np.testing.assert_allclose(r @ [1, 0, 0], [0, 1, 0], atol=1e-15)
+    # the right-hand rule: about -z the same angle turns the other way
+    np.testing.assert_allclose(rotation_about_axis([0, 0, -1], 90.0), r.T, atol=1e-15)
+
+
+@pytest.mark.parametrize("axis, angle", [([1, 0, 0], 30.0), ([0, 1, 0], -75.0),
+                                         ([1, 2, -2], 123.0)])
+def test_rotation_about_an_axis_is_proper_and_fixes_the_axis(axis, angle):
+    r = rotation_about_axis(axis, angle)
+    np.testing.assert_allclose(r.T @ r, np.eye(3), atol=1e-15)
+    assert np.linalg.det(r) == pytest.approx(1.0, abs=1e-15)
+    np.testing.assert_allclose(r @ np.asarray(axis, float), axis, atol=1e-14)
+    # trace = 1 + 2 cos(angle)
+    assert np.trace(r) == pytest.approx(1 + 2 * np.cos(np.radians(angle)), abs=1e-15)
+
+
+def test_about_line_is_about_axis_through_two_points():
+    p, d = np.array([5.0, 1.0, 2.0]), np.array([1.0, 0.0, 0.0])
+    line = RigidTransform.about_line(p, d, 90.0)
+    # 10 mm in front of (-y) the axis, 90 degrees about +x: 10 mm down (-z)
+    np.testing.assert_allclose(line.displacement([p + [0, -10.0, 0]]), [[0, 10.0, -10.0]],
+                               atol=1e-13)
+    two = RigidTransform.about_axis(p, p + 2 * d, 90.0)
+    np.testing.assert_allclose(line.as_matrix(), two.as_matrix(), atol=1e-15)
+    with pytest.raises(InputError, match="axis direction must be non-zero"):
+        RigidTransform.about_line(p, [0, 0, 0], 10.0)
 
 
 def test_translation_rotation_about_centre_keeps_centre_fixed():

@@ -1,11 +1,14 @@
-"""Rigid transforms of bone segments: x' = R x + t (LPS mm).
+"""Rigid transforms x' = R x + t (LPS mm) and the one rotation about an axis.
 
-Constructors follow how a surgeon states a move: a translation in mm plus
-rotations in degrees about a stated centre in a stated axis order
+Every rotation in the pipeline is :func:`rotation_about_axis` (Rodrigues'
+formula, degrees, right-hand rule). Constructors of :class:`RigidTransform`
+follow how a surgeon states a move: a translation in mm plus rotations in
+degrees about a stated centre in a stated axis order
 (:meth:`RigidTransform.from_translation_rotation`), a rotation about a line
-such as the condylar hinge axis (:meth:`RigidTransform.about_axis`), or a
-4x4 / 3x3 + t matrix, which is checked to be rigid
-(:meth:`RigidTransform.from_matrix`).
+such as the condylar hinge axis, through two points
+(:meth:`RigidTransform.about_axis`) or a point and a direction
+(:meth:`RigidTransform.about_line`), or a 4x4 / 3x3 + t matrix, which is
+checked to be rigid (:meth:`RigidTransform.from_matrix`).
 """
 
 from __future__ import annotations
@@ -15,18 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ._checks import vec3
 
 __all__ = ["RigidTransform", "rotation_about_axis", "check_rigid"]
 
 #: Default tolerance of the rigidity check: max |R^T R - I| and |det R - 1|.
 RIGID_TOL = 1e-6
-
-
-def _vec3(value, what: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise InputError(f"{what} must be 3 finite numbers, got {value!r}")
-    return arr
 
 
 def rotation_about_axis(direction, angle_deg: float) -> np.ndarray:
@@ -39,7 +36,7 @@ def rotation_about_axis(direction, angle_deg: float) -> np.ndarray:
     angle_deg : float
         Angle in degrees; positive = counter-clockwise looking against ``direction``.
     """
-    d = _vec3(direction, "axis direction")
+    d = vec3(direction, "axis direction")
     n = float(np.linalg.norm(d))
     if n < 1e-12:
         raise InputError(f"axis direction must be non-zero, got {direction!r}")
@@ -93,7 +90,7 @@ class RigidTransform:
 
     def __post_init__(self) -> None:
         r = check_rigid(self.rotation)
-        t = _vec3(self.translation, "translation")
+        t = vec3(self.translation, "translation")
         r.setflags(write=False)
         t.setflags(write=False)
         object.__setattr__(self, "rotation", r)
@@ -134,7 +131,7 @@ class RigidTransform:
                 raise InputError(f"{name}: give a translation with a 3x3 matrix only")
             return cls(check_rigid(m[:3, :3], name=name, tol=tol), m[:3, 3])
         if m.shape == (3, 3):
-            t = np.zeros(3) if translation is None else _vec3(translation, f"{name}: translation")
+            t = np.zeros(3) if translation is None else vec3(translation, f"{name}: translation")
             return cls(check_rigid(m, name=name, tol=tol), t)
         raise InputError(f"{name}: matrix must be 4x4 or 3x3, got shape {m.shape}")
 
@@ -161,9 +158,9 @@ class RigidTransform:
         order : str
             A permutation of "xyz".
         """
-        t = _vec3(translation_mm, "translation_mm")
-        ang = _vec3(rotation_deg, "rotation_deg")
-        c = _vec3(centre, "centre")
+        t = vec3(translation_mm, "translation_mm")
+        ang = vec3(rotation_deg, "rotation_deg")
+        c = vec3(centre, "centre")
         if not isinstance(order, str) or sorted(order.lower()) != ["x", "y", "z"]:
             raise InputError(f"order must be a permutation of 'xyz', got {order!r}")
         r = np.eye(3)
@@ -179,12 +176,30 @@ class RigidTransform:
         With a = right condyle and b = left condyle (direction +x in LPS), a
         positive angle opens the jaw (the chin moves down and back).
         """
-        a = _vec3(point_a, "axis point a")
-        b = _vec3(point_b, "axis point b")
+        a = vec3(point_a, "axis point a")
+        b = vec3(point_b, "axis point b")
         if np.linalg.norm(b - a) < 1e-9:
             raise InputError(f"axis points must differ, got a = b = {a.tolist()}")
-        r = rotation_about_axis(b - a, angle_deg)
-        return cls(r, a - r @ a)
+        return cls.about_line(a, b - a, angle_deg)
+
+    @classmethod
+    def about_line(cls, point, direction, angle_deg: float) -> RigidTransform:
+        """Rotation by ``angle_deg`` about the line through ``point`` along ``direction``.
+
+        x' = R (x - p) + p with R = :func:`rotation_about_axis` (direction, angle).
+
+        Parameters
+        ----------
+        point : (3,) array_like
+            A point of the axis, mm.
+        direction : (3,) array_like
+            Axis direction (any non-zero length); the right-hand rule about it.
+        angle_deg : float
+            Degrees.
+        """
+        p = vec3(point, "axis point")
+        r = rotation_about_axis(direction, angle_deg)
+        return cls(r, p - r @ p)
 
     # -- algebra ------------------------------------------------------------
     def apply(self, points) -> np.ndarray:
