@@ -1,5 +1,5 @@
 """Geometry shared by the stages, each helper once: half-spaces and cut regions, triangle-mesh
-normals and areas, rigid transforms and the rotation about an axis."""
+normals and areas, rigid transforms and the rotation about an axis, winding numbers."""
 
 from ._cuts import (
     Cut,
@@ -12,7 +12,8 @@ from ._cuts import (
 )
 from ._normals import triangle_cross, vertex_areas, vertex_normals
 from ._rigid import RigidTransform, check_rigid, rotation_about_axis
+from ._winding import winding_number
 
 __all__ = ["Cut", "HalfSpace", "RigidTransform", "check_rigid", "cut_from_spec",
            "cuts_from_specs", "resolve_direction", "resolve_point", "rotation_about_axis",
-           "suggest", "triangle_cross", "vertex_areas", "vertex_normals"]
+           "suggest", "triangle_cross", "vertex_areas", "vertex_normals", "winding_number"]

@@ -63,7 +63,6 @@ from ._segments import BASE_SEGMENTS, SkullSegments
 
 __all__ = ["FaceModel", "SoftTissue", "SurgeryResult", "FaceSolver", "simulate_surgery",
            "spring_displacements", "jaw_rotation_anchor_displacements", "segment_collisions",
-           "winding_number",
            "move_muscles", "vertex_normals", "RATIO_PAIRS"]
 
 #: Soft-tissue / bony landmark pairs of the movement-ratio table.
@@ -382,9 +381,9 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
             ci = keep
         if len(ci):
             bt = base_tris[int(skull.base[idx_of[j][0]])]
-            w = winding_number(p, bt, z[ci])
+            w = geometry.winding_number(p, bt, z[ci])
             if z_before is not None:
-                w = w - winding_number(p, bt, z_before[ci])
+                w = w - geometry.winding_number(p, bt, z_before[ci])
             cand[ci[np.abs(w) < 0.5]] = False
         return cand, dist
 
@@ -418,29 +417,6 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
             if after.any():
                 out.append({"segment": skull.names[i], "other": skull.names[j],
                             "points": int(after.sum()), "depth_mm": float(depth[after].max())})
-    return out
-
-
-def winding_number(points, triangles, queries, *, chunk: int = 4_000_000) -> np.ndarray:
-    """Generalised winding number of a triangle mesh at query points (Q,).
-
-    Sum of the signed solid angles of the triangles seen from each query over
-    4 pi (Van Oosterom and Strackee's formula, as in Jacobson et al. 2013):
-    +-1 inside a closed surface, 0 outside, fractional near holes.
-    """
-    p = np.asarray(points, float)
-    t = np.asarray(triangles, np.int64)
-    q = np.asarray(queries, float).reshape(-1, 3)
-    out = np.zeros(len(q))
-    step = max(1, chunk // max(len(t), 1))
-    for s0 in range(0, len(q), step):
-        qq = q[s0:s0 + step, None, :]
-        a, b, c = p[t[:, 0]] - qq, p[t[:, 1]] - qq, p[t[:, 2]] - qq
-        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-        num = np.einsum("qtk,qtk->qt", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("qtk,qtk->qt", a, b) * lc
-               + np.einsum("qtk,qtk->qt", b, c) * la + np.einsum("qtk,qtk->qt", c, a) * lb)
-        out[s0:s0 + step] = 2.0 * np.arctan2(num, den).sum(1) / (4.0 * np.pi)
     return out
 
 

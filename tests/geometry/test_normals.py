@@ -4,25 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial import ConvexHull
 
 from pipeline.errors import GeometryError
 from pipeline.geometry import triangle_cross, vertex_areas, vertex_normals
 
-
-def _sphere(n=2000, r=10.0, seed=0):
-    rng = np.random.default_rng(seed)
-    p = rng.normal(size=(n, 3))
-    p = r * p / np.linalg.norm(p, axis=1, keepdims=True)
-    t = ConvexHull(p).simplices
-    # outward winding
-    flip = np.einsum("ij,ij->i", triangle_cross(p, t), p[t].mean(1)) < 0
-    t[flip] = t[flip][:, ::-1]
-    return p, t
+from ._meshes import hull_sphere
 
 
 def test_sphere_normals_are_radial_and_areas_sum_to_the_surface():
-    p, t = _sphere()
+    p, t = hull_sphere()
     n = vertex_normals(p, t)
     np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-12)
     cos = np.einsum("ij,ij->i", n, p / 10.0)
