@@ -13,6 +13,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from .. import geometry
 from ..errors import GeometryError, InputError
 
 __all__ = ["TriMesh", "square_mesh"]
@@ -152,17 +153,6 @@ class TriMesh:
         g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
         return connected_components(g, directed=False)
 
-    def barycentric(self, tri: np.ndarray, uv: np.ndarray) -> np.ndarray:
-        """Barycentric coordinates (Q, 3) of points ``uv`` (Q, 2) in triangles ``tri`` (Q,)."""
-        p = self.uv[self.tris[tri]]
-        d1 = p[:, 1] - p[:, 0]
-        d2 = p[:, 2] - p[:, 0]
-        r = uv - p[:, 0]
-        det = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-        l1 = (r[:, 0] * d2[:, 1] - r[:, 1] * d2[:, 0]) / det
-        l2 = (d1[:, 0] * r[:, 1] - d1[:, 1] * r[:, 0]) / det
-        return np.stack([1.0 - l1 - l2, l1, l2], axis=1)
-
     def locate(self, uv, *, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
         """Find the triangle containing each point.
 
@@ -214,7 +204,8 @@ class TriMesh:
                 if rest.size == 0:
                     break
                 c = cand[rest, j]
-                b = self.barycentric(c, uv[todo[rest]])
+                p = self.uv[self.tris[c]]
+                b = geometry.barycentric(uv[todo[rest]], p[:, 0], p[:, 1], p[:, 2])
                 ok = b.min(axis=1) >= -tol
                 tri[todo[rest[ok]]] = c[ok]
                 bary[todo[rest[ok]]] = b[ok]

@@ -1,6 +1,11 @@
-"""Geometry shared by the stages, each helper once: half-spaces and cut regions, triangle-mesh
-normals and areas, rigid transforms and the rotation about an axis, winding numbers."""
+"""Geometry shared by the stages, each helper once.
 
+Half-spaces and cut regions; triangle-mesh normals and areas; barycentric
+coordinates; the winding number; rigid transforms and the rotation about an
+axis. Only numpy, scipy and :mod:`pipeline.errors` below it.
+"""
+
+from ._barycentric import barycentric
 from ._cuts import (
     Cut,
     HalfSpace,
@@ -14,6 +19,6 @@ from ._normals import triangle_cross, vertex_areas, vertex_normals
 from ._rigid import RigidTransform, check_rigid, rotation_about_axis
 from ._winding import winding_number
 
-__all__ = ["Cut", "HalfSpace", "RigidTransform", "check_rigid", "cut_from_spec",
+__all__ = ["Cut", "HalfSpace", "RigidTransform", "barycentric", "check_rigid", "cut_from_spec",
            "cuts_from_specs", "resolve_direction", "resolve_point", "rotation_about_axis",
            "suggest", "triangle_cross", "vertex_areas", "vertex_normals", "winding_number"]

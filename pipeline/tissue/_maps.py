@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .. import geometry
 from ..errors import FormatError, InputError, ReadError
 from ._surface import Surface, boundary_vertices
 from ._table import TissueTable
@@ -303,20 +304,6 @@ def _pixel_uv(canvas: UVCanvas) -> np.ndarray:
     return np.stack([u, v], axis=1)
 
 
-def _barycentric(p: np.ndarray, pa: np.ndarray, pb: np.ndarray, pc: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Barycentric coordinates (K, 3) of 2-D points in triangles, pairwise, and whether
-    each point is inside (up to 1e-9)."""
-    e1, e2 = pb - pa, pc - pa
-    det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
-    d = p - pa
-    l1 = (d[:, 0] * (pc[:, 1] - pa[:, 1]) - (pc[:, 0] - pa[:, 0]) * d[:, 1]) / det
-    l2 = ((pb[:, 0] - pa[:, 0]) * d[:, 1] - d[:, 0] * (pb[:, 1] - pa[:, 1])) / det
-    l0 = 1 - l1 - l2
-    inside = (l0 >= -1e-9) & (l1 >= -1e-9) & (l2 >= -1e-9)
-    return np.stack([l0, l1, l2], 1), inside
-
-
 def locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Triangle containing each pixel centre and its barycentric coordinates.
@@ -357,7 +344,8 @@ def locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
     k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
     pix = ((r0[cand].astype(np.int64) + k // nc[cand]) * w
            + c0[cand].astype(np.int64) + k % nc[cand])
-    lam, inside = _barycentric(q[pix], a[cand], b[cand], c[cand])
+    lam = geometry.barycentric(q[pix], a[cand], b[cand], c[cand])
+    inside = (lam >= -1e-9).all(axis=1)
     pix, cand, lam = pix[inside], cand[inside], lam[inside]
     order = np.lexsort((cand, pix))
     pix, cand, lam = pix[order], cand[order], lam[order]
@@ -382,7 +370,8 @@ def _reference_locate_pixels(uv: np.ndarray, tris: np.ndarray, canvas: UVCanvas
         return tri_of, bary
     cand = np.concatenate([np.asarray(x, np.int64) for x in lists])
     pix = np.repeat(np.arange(len(q)), lens)
-    lam, inside = _barycentric(q[pix], a[cand], b[cand], c[cand])
+    lam = geometry.barycentric(q[pix], a[cand], b[cand], c[cand])
+    inside = (lam >= -1e-9).all(axis=1)
     tri_of[pix[inside]] = cand[inside]
     bary[pix[inside]] = lam[inside]
     return tri_of, bary

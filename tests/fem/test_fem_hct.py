@@ -6,6 +6,7 @@ from _fem_helpers import random_mesh
 
 from pipeline import fem
 from pipeline.fem._hct import _REF_VERTICES
+from pipeline.geometry import barycentric
 
 # Random Delaunay meshes contain slivers (shape quality down to ~0.02), which
 # amplify round-off by about cond(J); the bounds below are round-off for them.
@@ -100,7 +101,8 @@ def _edge_jumps(basis, coeffs, order):
         vals = []
         for side in range(2):
             tri = owners[interior, side]
-            bary = mesh.barycentric(tri, pts)
+            corners = mesh.uv[mesh.tris[tri]]
+            bary = barycentric(pts, corners[:, 0], corners[:, 1], corners[:, 2])
             phi = basis.eval_local(tri, bary, order)
             vals.append(np.einsum("qdj,qj->qd", phi, coeffs[basis.element_dofs[tri]]))
         jumps.append(np.abs(vals[0] - vals[1]).max(axis=0))
