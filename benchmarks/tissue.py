@@ -27,11 +27,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline import tissue  # noqa: E402
+from pipeline import geometry, tissue  # noqa: E402
 from pipeline.tissue import _maps, _model  # noqa: E402
 from pipeline.tissue._maps import _reference_locate_pixels  # noqa: E402
 from pipeline.tissue._model import _crosses_face, _reference_crosses_face  # noqa: E402
-from pipeline.tissue._raycast import _reference_intersect  # noqa: E402
 
 
 def _brute(pts, tris, o, d, max_t, chunk=64):
@@ -68,12 +67,12 @@ def bench_rays(lines):
     d = rng.normal(size=(n, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     o = 10.0 * rng.normal(size=(n, 3))
-    loc = tissue.TriangleLocator(pts, faces)
+    loc = geometry.TriangleLocator(pts, faces)
     t0 = time.perf_counter()
     t, _ = loc.intersect(o, d, 150.0)
     fast = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tr, _ = _reference_intersect(loc, o, d, 150.0)
+    tr, _ = loc.reference_intersect(o, d, 150.0)
     ref = time.perf_counter() - t0
     t0 = time.perf_counter()
     tb = _brute(pts, faces, o, d, 150.0)
@@ -135,16 +134,16 @@ def _reference_fraction_lengths(spring, piece, fractions):
 def _previous_code():
     """Swap the previous implementations in: k-d tree ray search, crossing test built on it,
     k-d tree pixel location and np.add.at run lengths (the code before the grid search)."""
-    saved = (tissue.TriangleLocator.intersect, _model._crosses_face, _maps.locate_pixels,
+    saved = (geometry.TriangleLocator.intersect, _model._crosses_face, _maps.locate_pixels,
              _model.fraction_lengths)
-    tissue.TriangleLocator.intersect = _reference_intersect
+    geometry.TriangleLocator.intersect = geometry.TriangleLocator.reference_intersect
     _model._crosses_face = _reference_crosses_face
     _maps.locate_pixels = _reference_locate_pixels
     _model.fraction_lengths = _reference_fraction_lengths
     try:
         yield
     finally:
-        (tissue.TriangleLocator.intersect, _model._crosses_face, _maps.locate_pixels,
+        (geometry.TriangleLocator.intersect, _model._crosses_face, _maps.locate_pixels,
          _model.fraction_lengths) = saved
 
 
@@ -263,7 +262,8 @@ def main():
         bench_full(lines, args.model)
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     note = ("" if args.quick else
-            "\n\"Previous code\" is the k-d tree ray search (`_reference_intersect`), the "
+            "\n\"Previous code\" is the k-d tree ray search "
+            "(`TriangleLocator.reference_intersect`), the "
             "crossing test built on it (`_reference_crosses_face`), the k-d tree pixel location "
             "(`_reference_locate_pixels`) and np.add.at run lengths, swapped in within the same "
             "process. The machine's 2 cores are shared with other engineers' jobs: absolute "

@@ -44,7 +44,6 @@ from ._rangescan import (
 )
 from ._reduction import (
     adaptive_reduction,
-    point_to_surface_distance,
     regular_reduction,
     surface_deviation,
 )
@@ -98,7 +97,7 @@ __all__ = [
     "check_uv_triangulation", "detect_edges", "detect_landmarks", "edges_command",
     "face_grid", "face_surface", "find_axis", "find_face_direction", "fit_affine",
     "fit_similarity", "fit_template_skull", "grid_mesh", "head_mask", "normalised_intensity",
-    "phantom_template", "point_to_surface_distance", "range_scan", "rangescan_command",
+    "phantom_template", "range_scan", "rangescan_command",
     "read_point_pairs", "read_points", "reduce_face", "refine_mutual_information",
     "register_command", "register_cryo",
     "register_points", "regular_reduction", "repair_range", "resample_onto",

@@ -29,14 +29,13 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from ..errors import InputError
+from ..geometry import TriangleLocator
 from ._face import FaceGrid
 from ._mesh import SurfaceMesh, triangle_quality
 
 __all__ = [
     "adaptive_reduction",
     "regular_reduction",
-    "point_triangle_distance",
-    "point_to_surface_distance",
     "surface_deviation",
 ]
 
@@ -368,128 +367,6 @@ def _rasterize(tj: np.ndarray, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
 
 
 # -- distances -------------------------------------------------------------------------------
-def point_triangle_distance(
-    p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray
-) -> np.ndarray:
-    """Euclidean distance from points to triangles, pairwise (Ericson, Real-Time Collision
-    Detection, section 5.1.5: closest point by Voronoi regions of the triangle).
-
-    Parameters
-    ----------
-    p, a, b, c : (K, 3) float ndarray
-        Query points and triangle corners.
-
-    Returns
-    -------
-    (K,) float ndarray
-    """
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = (ab * ap).sum(1), (ac * ap).sum(1)
-    bp = p - b
-    d3, d4 = (ab * bp).sum(1), (ac * bp).sum(1)
-    cp = p - c
-    d5, d6 = (ab * cp).sum(1), (ac * cp).sum(1)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    q = np.empty_like(p)
-    done = np.zeros(len(p), bool)
-
-    def put(mask, val):
-        m = mask & ~done
-        q[m] = val[m]
-        done[m] = True
-
-    put((d1 <= 0) & (d2 <= 0), a)
-    put((d3 >= 0) & (d4 <= d3), b)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v = d1 / (d1 - d3)
-        put((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + v[:, None] * ab)
-        put((d6 >= 0) & (d5 <= d6), c)
-        w = d2 / (d2 - d6)
-        put((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + w[:, None] * ac)
-        w2 = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        put((va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0), b + w2[:, None] * (c - b))
-        den = 1.0 / (va + vb + vc)
-        vv, ww = vb * den, vc * den
-        put(np.ones(len(p), bool), a + vv[:, None] * ab + ww[:, None] * ac)
-    return np.linalg.norm(p - q, axis=1)
-
-
-def point_to_surface_distance(
-    points: np.ndarray, mesh_points: np.ndarray, triangles: np.ndarray, *, k: int = 10
-) -> np.ndarray:
-    """Unsigned distance from each point to a triangle mesh (point-to-surface, not
-    point-to-vertex).
-
-    Candidate triangles are the ``k`` with the nearest centroids plus all
-    triangles incident to the nearest vertex; the exact point-triangle
-    distance over them bounds the distance from above. Then every triangle
-    that could still be closer -- its bounding ball (centroid, farthest
-    corner) reaches within that bound -- is checked too, so the result is
-    exact whatever the triangles' sizes (tested against VTK's
-    vtkDistancePolyDataFilter).
-
-    Parameters
-    ----------
-    points : (N, 3) float ndarray
-    mesh_points : (V, 3) float ndarray
-    triangles : (M, 3) int ndarray
-
-    Returns
-    -------
-    (N,) float ndarray, mm
-    """
-    points = np.asarray(points, float)
-    mp = np.asarray(mesh_points, float)
-    t = np.asarray(triangles, np.int64)
-    cent = mp[t].mean(1)
-    k = int(min(k, len(t)))
-    _, cand = cKDTree(cent).query(points, k=k)
-    cand = np.asarray(cand).reshape(len(points), k)
-    # vertex -> incident triangles (CSR)
-    order = np.argsort(t.ravel(), kind="stable")
-    vert_sorted = t.ravel()[order]
-    start = np.searchsorted(vert_sorted, np.arange(len(mp) + 1))
-    _, nv = cKDTree(mp).query(points)
-    deg = start[nv + 1] - start[nv]
-    maxdeg = int(deg.max())
-    inc = np.full((len(points), maxdeg), -1, np.int64)
-    for d in range(maxdeg):
-        ok = deg > d
-        inc[ok, d] = order[start[nv[ok]] + d] // 3
-    inc = np.where(inc < 0, cand[:, :1], inc)
-    allc = np.concatenate([cand, inc], axis=1)
-    best = np.full(len(points), np.inf)
-    for col in range(allc.shape[1]):
-        tri = t[allc[:, col]]
-        dist = point_triangle_distance(points, mp[tri[:, 0]], mp[tri[:, 1]], mp[tri[:, 2]])
-        best = np.minimum(best, dist)
-    # exactness: a triangle lies inside the ball (centroid, its farthest corner); any whose
-    # ball comes nearer to a point than the bound found so far is checked for that point
-    # (long slivers, big triangles). Searched per triangle: its ball grown by the largest
-    # bound holds every point it could be closest to.
-    rad = np.linalg.norm(mp[t] - cent[:, None, :], axis=2).max(axis=1)
-    ptree = cKDTree(points)
-    chunk = 20000
-    for s0 in range(0, len(t), chunk):
-        tt = np.arange(s0, min(s0 + chunk, len(t)))
-        lists = ptree.query_ball_point(cent[tt], rad[tt] + best.max())
-        lens = np.fromiter((len(x) for x in lists), np.int64, len(lists))
-        if not lens.sum():
-            continue
-        owner = np.concatenate([np.asarray(x, np.int64) for x in lists if len(x)])
-        flat = np.repeat(tt, lens)
-        near = np.linalg.norm(points[owner] - cent[flat], axis=1) - rad[flat] < best[owner]
-        owner, flat = owner[near], flat[near]
-        if len(owner):
-            tri = t[flat]
-            dist = point_triangle_distance(points[owner], mp[tri[:, 0]], mp[tri[:, 1]],
-                                           mp[tri[:, 2]])
-            np.minimum.at(best, owner, dist)
-    return best
-
-
 def surface_deviation(reference: SurfaceMesh, mesh: SurfaceMesh) -> dict[str, float]:
     """RMS and (symmetric, sampled) Hausdorff distance between two surfaces, mm.
 
@@ -497,14 +374,14 @@ def surface_deviation(reference: SurfaceMesh, mesh: SurfaceMesh) -> dict[str, fl
     to ``mesh``; the reverse direction samples ``mesh`` at its vertices, edge
     midpoints and triangle centroids; ``hausdorff`` is the larger of both maxima.
     """
-    d_ref = point_to_surface_distance(reference.points, mesh.points, mesh.triangles)
+    d_ref = TriangleLocator(mesh.points, mesh.triangles).closest(reference.points).distance
     t = mesh.triangles
     P = mesh.points
     samples = np.concatenate([
         P, P[t].mean(1), 0.5 * (P[t[:, 0]] + P[t[:, 1]]), 0.5 * (P[t[:, 1]] + P[t[:, 2]]),
         0.5 * (P[t[:, 2]] + P[t[:, 0]]),
     ])
-    d_back = point_to_surface_distance(samples, reference.points, reference.triangles)
+    d_back = TriangleLocator(reference.points, reference.triangles).closest(samples).distance
     return {
         "rms": float(np.sqrt(np.mean(d_ref**2))),
         "mean": float(d_ref.mean()),

@@ -1,11 +1,13 @@
 """Geometry shared by the stages, each helper once.
 
-Half-spaces and cut regions; triangle-mesh normals and areas; barycentric
-coordinates; the winding number; rigid transforms and the rotation about an
-axis. Only numpy, scipy and :mod:`pipeline.errors` below it.
+Half-spaces and cut regions; triangle-mesh normals and areas; the closest
+point on triangles and the triangle locator (closest points, rays);
+barycentric coordinates; the winding number; rigid transforms and the
+rotation about an axis. Only numpy, scipy and :mod:`pipeline.errors` below it.
 """
 
 from ._barycentric import barycentric
+from ._closest import closest_on_triangles
 from ._cuts import (
     Cut,
     HalfSpace,
@@ -15,10 +17,12 @@ from ._cuts import (
     resolve_point,
     suggest,
 )
+from ._locator import ClosestPoints, TriangleLocator
 from ._normals import triangle_cross, vertex_areas, vertex_normals
 from ._rigid import RigidTransform, check_rigid, rotation_about_axis
 from ._winding import winding_number
 
-__all__ = ["Cut", "HalfSpace", "RigidTransform", "barycentric", "check_rigid", "cut_from_spec",
+__all__ = ["ClosestPoints", "Cut", "HalfSpace", "RigidTransform", "TriangleLocator",
+           "barycentric", "check_rigid", "closest_on_triangles", "cut_from_spec",
            "cuts_from_specs", "resolve_direction", "resolve_point", "rotation_about_axis",
            "suggest", "triangle_cross", "vertex_areas", "vertex_normals", "winding_number"]

@@ -32,7 +32,6 @@ from ._definitions import (
     parse_muscles,
     read_definition_file,
 )
-from ._geometry import closest_points, vertex_areas, vertex_normals
 from ._landmark_files import check_landmarks, landmarks_from_polydata, read_landmarks
 from ._model import (
     Fibres,
@@ -63,10 +62,10 @@ from ._surface import SkinSurface
 __all__ = [
     "BONES", "MUSCLE_TYPES", "PLACEMENT_LANDMARKS", "BoneSurfaces", "Fibres", "Muscle",
     "SkinSurface", "Template", "activation_area", "check_attachments", "check_landmarks",
-    "closest_points", "fibre_weights", "landmarks_from_polydata", "load_muscle_file",
+    "fibre_weights", "landmarks_from_polydata", "load_muscle_file",
     "load_template", "make_fibres", "mirror_muscle", "MuscleField", "muscle_fields",
     "muscle_forces", "muscle_point_loads", "muscle_preview_arrays",
     "muscle_set_forces", "muscles_to_dict", "parse_muscles", "place_muscles",
     "read_definition_file", "read_landmarks", "sphincter_weights", "theta1", "theta2",
-    "tps_warp", "vertex_areas", "vertex_normals", "write_muscle_preview",
+    "tps_warp", "write_muscle_preview",
 ]

@@ -7,10 +7,42 @@ from functools import cached_property
 
 import numpy as np
 
+from .. import geometry
 from ..errors import InputError
-from ._geometry import ClosestPointIndex, check_mesh, vertex_areas, vertex_normals
 
 __all__ = ["SkinSurface"]
+
+
+def check_mesh(points, triangles, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Validate and convert a triangle mesh.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like of float
+        Vertex positions, mm.
+    triangles : (T, 3) array_like of int
+        Vertex indices.
+    name : str
+        Used in error messages.
+
+    Returns
+    -------
+    points : (N, 3) float64 ndarray
+    triangles : (T, 3) int64 ndarray
+    """
+    p = np.asarray(points, dtype=np.float64)
+    t = np.asarray(triangles)
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0:
+        raise InputError(f"{name} points must have shape (N, 3) with N > 0, got {p.shape}")
+    if not np.isfinite(p).all():
+        raise InputError(f"{name} points contain NaN or inf")
+    if t.ndim != 2 or t.shape[1] != 3 or len(t) == 0 or t.dtype.kind not in "iu":
+        raise InputError(f"{name} triangles must be a non-empty (T, 3) integer array, "
+                         f"got shape {t.shape} dtype {t.dtype}")
+    t = t.astype(np.int64)
+    if t.min() < 0 or t.max() >= len(p):
+        raise InputError(f"{name} triangles refer to vertices outside 0..{len(p) - 1}")
+    return p, t
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,7 +71,7 @@ class SkinSurface:
         p, t = check_mesh(self.points, self.triangles, name="skin surface")
         # zero-area triangles (marching cubes collapses pinched voxels to a point) carry no
         # surface: no closest point or normal may come from them
-        a = np.linalg.norm(np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]), axis=1)
+        a = np.linalg.norm(geometry.triangle_cross(p, t), axis=1)
         if np.any(a == 0) and np.any(a > 0):
             t = t[a > 0]
         object.__setattr__(self, "points", p)
@@ -80,19 +112,27 @@ class SkinSurface:
 
     @cached_property
     def normals(self) -> np.ndarray:
-        """Unit vertex normals (N, 3)."""
+        """Unit vertex normals (N, 3); a vertex on zero-area triangles only (marching cubes
+        and decimation make such slivers on real bone and skin) takes the mean normal of
+        its neighbours.
+
+        Raises
+        ------
+        GeometryError
+            A vertex and its neighbours within eight rings touch only zero-area triangles.
+        """
         if self.normals_in is not None:
             return self.normals_in
-        return vertex_normals(self.points, self.triangles)
+        return geometry.vertex_normals(self.points, self.triangles, degenerate="neighbours")
 
     @cached_property
     def areas(self) -> np.ndarray:
         """Lumped nodal areas (N,), mm^2."""
-        return vertex_areas(self.points, self.triangles)
+        return geometry.vertex_areas(self.points, self.triangles)
 
     @cached_property
-    def _index(self) -> ClosestPointIndex:
-        return ClosestPointIndex(self.points, self.triangles)
+    def _locator(self) -> geometry.TriangleLocator:
+        return geometry.TriangleLocator(self.points, self.triangles)
 
     def closest(self, queries):
         """Closest surface points of (Q, 3) queries.
@@ -106,7 +146,7 @@ class SkinSurface:
         uv : (Q, 2) ndarray or None
             (u, v) there, by barycentric interpolation (None without uv).
         """
-        cp, tri, bary, dist = self._index.query(queries)
+        cp, tri, bary, dist = self._locator.closest(queries)
         idx = self.triangles[tri]
         n = np.einsum("qk,qkd->qd", bary, self.normals[idx])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)

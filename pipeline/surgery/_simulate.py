@@ -354,13 +354,13 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
     from scipy.spatial import cKDTree
 
     cent_tree = {i: cKDTree(p[tris[seg_tris[i]]].mean(1)) for i in present if len(seg_tris[i])}
+    locator = {i: geometry.TriangleLocator(p, tris[seg_tris[i]]) for i in present
+               if len(seg_tris[i])}
 
     def surface(z, j):
         """Closest point on segment j's triangles: distance and signed offset (- inside)."""
-        tj = seg_tris[j]
-        t, bary, dist = _closest_on_mesh(p, tris[tj], z, k=8, tree=cent_tree[j])
-        q = np.einsum("qk,qkj->qj", bary, p[tris[tj][t]])
-        return dist, np.einsum("ij,ij->i", z - q, face_n[tj][t])
+        q, t, _, dist = locator[j].closest(z)
+        return dist, np.einsum("ij,ij->i", z - q, face_n[seg_tris[j]][t])
 
     def inside(z, j, z_before):
         # cheap test (closest triangle seen from its inner side), confirmed by the
@@ -481,75 +481,6 @@ def move_muscles(muscles: Mapping[str, Any], skull: SkullSegments,
         moved[name] = dataclasses.replace(m, **changes) if changes else m
         table.append(row)
     return moved, table
-
-
-def _closest_on_mesh(points: np.ndarray, tris: np.ndarray, queries: np.ndarray, k: int = 24,
-                     tree=None):
-    """Closest point on a triangle mesh: (Q,) triangle, (Q, 3) barycentric, (Q,) distance.
-
-    Exact over the ``k`` triangles with the nearest centroids (``tree``: a
-    cKDTree of the centroids, built when not given).
-    """
-    from scipy.spatial import cKDTree
-
-    if tree is None:
-        tree = cKDTree(points[tris].mean(1))
-    k = min(k, len(tris))
-    _, cand = tree.query(queries, k=k)
-    cand = np.asarray(cand).reshape(len(queries), k)
-    best_t = np.zeros(len(queries), np.int64)
-    best_b = np.zeros((len(queries), 3))
-    best_d = np.full(len(queries), np.inf)
-    for j in range(k):
-        t = cand[:, j]
-        a, b, c = points[tris[t, 0]], points[tris[t, 1]], points[tris[t, 2]]
-        bary = _closest_bary(queries, a, b, c)
-        q = bary[:, :1] * a + bary[:, 1:2] * b + bary[:, 2:] * c
-        d = np.linalg.norm(q - queries, axis=1)
-        better = d < best_d
-        best_t[better], best_b[better], best_d[better] = t[better], bary[better], d[better]
-    return best_t, best_b, best_d
-
-
-def _closest_bary(p, a, b, c):
-    """Barycentric coordinates of the closest point of triangles (a, b, c) to p (vectorised).
-
-    Projection onto the plane, then clamping to the nearest edge when outside
-    (Ericson, Real-Time Collision Detection, 5.1.5, by edge clamping).
-    """
-    ab, ac, ap = b - a, c - a, p - a
-    d00 = np.einsum("ij,ij->i", ab, ab)
-    d01 = np.einsum("ij,ij->i", ab, ac)
-    d11 = np.einsum("ij,ij->i", ac, ac)
-    d20 = np.einsum("ij,ij->i", ap, ab)
-    d21 = np.einsum("ij,ij->i", ap, ac)
-    den = d00 * d11 - d01 * d01
-    den = np.where(np.abs(den) < 1e-30, 1e-30, den)
-    v = (d11 * d20 - d01 * d21) / den
-    w = (d00 * d21 - d01 * d20) / den
-    u = 1 - v - w
-    bary = np.stack([u, v, w], 1)
-    outside = (bary < 0).any(1)
-    if outside.any():
-        best = np.full(outside.sum(), np.inf)
-        bb = np.zeros((outside.sum(), 3))
-        po = p[outside]
-        verts = (a[outside], b[outside], c[outside])
-        for i0, i1 in ((0, 1), (1, 2), (2, 0)):
-            e0, e1 = verts[i0], verts[i1]
-            e = e1 - e0
-            t = np.clip(np.einsum("ij,ij->i", po - e0, e) / np.maximum(
-                np.einsum("ij,ij->i", e, e), 1e-30), 0, 1)
-            q = e0 + t[:, None] * e
-            d = np.linalg.norm(q - po, axis=1)
-            better = d < best
-            row = np.zeros((len(po), 3))
-            row[:, i0] = 1 - t
-            row[:, i1] = t
-            bb[better] = row[better]
-            best[better] = d[better]
-        bary[outside] = bb
-    return bary
 
 
 @dataclass
@@ -740,7 +671,7 @@ def simulate_surgery(face: FaceModel, skull_points, skull_triangles, skull_segme
     names = list(face.landmarks)
     if names:
         q = np.array([face.landmarks[n] for n in names])
-        tri, bary, dist = _closest_on_mesh(x0, face.triangles, q)
+        _, tri, bary, dist = geometry.TriangleLocator(x0, face.triangles).closest(q)
         uv = np.einsum("qk,qkj->qj", bary, face.uv[face.triangles[tri]])
         a_l = np.asarray(solver.evaluate(coeffs, uv)).reshape(-1, 3)
         post = t_ref.apply(q + a_l)

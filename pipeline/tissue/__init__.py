@@ -53,7 +53,6 @@ from ._model import (
     build_tissue_model,
 )
 from ._output import face_with_maps, springs_polydata, stiffness_image, summary, write_stiffness_png
-from ._raycast import TriangleLocator
 from ._run import describe_result, find_model_files, run_tissue
 from ._stiffness import (
     fill_air,
@@ -79,7 +78,7 @@ from ._table import (
 __all__ = [
     "DEFAULT_LABELS", "DEFAULT_MODULI_KPA", "DEFAULT_TEMPLATE_THICKNESS_MM", "FLAG_AIR",
     "FLAG_REPAIRED", "FLAG_RIGID", "FLAG_TEMPLATE", "MAIN", "MAP_NAMES", "MAP_RANGES",
-    "REQUIRED_CLASSES", "STRUT", "Surface", "TissueModel", "TissueTable", "TriangleLocator",
+    "REQUIRED_CLASSES", "STRUT", "Surface", "TissueModel", "TissueTable",
     "UVCanvas", "as_surface", "build_tissue_model", "default_maps", "default_tissue_table",
     "describe_result",
     "face_with_maps", "fill_air", "fill_air_fractions", "find_model_files", "fraction_lengths",

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GeometryError, InputError
+from ..geometry import TriangleLocator
 from ..io import Volume
 from ._maps import (
     MAP_NAMES,
@@ -55,7 +56,6 @@ from ._maps import (
     maps_from_vtp,
     read_map_image,
 )
-from ._raycast import TriangleLocator, _reference_intersect
 from ._stiffness import (
     AIR,
     BONE,
@@ -299,7 +299,7 @@ def _project(points, inward, loc: TriangleLocator, axis_xy, max_depth, cos_graze
                 try_rays(sel[ok], d[ok], 1)
     sel = np.flatnonzero(method < 0)
     if len(sel):
-        cp, ct, cd = loc.closest(points[sel])
+        cp, ct, _, cd = loc.closest(points[sel])
         behind = np.einsum("ij,ij->i", cp - points[sel], inward[sel]) >= -1e-6
         good = (cd <= max_depth) & behind
         idx = sel[good]
@@ -416,14 +416,15 @@ def _crosses_face(face_loc: TriangleLocator, starts: np.ndarray, ends: np.ndarra
 
 def _reference_crosses_face(face_loc: TriangleLocator, starts: np.ndarray, ends: np.ndarray
                             ) -> np.ndarray:
-    """:func:`_crosses_face` by the previous search (:func:`._raycast._reference_intersect`)."""
+    """:func:`_crosses_face` by the previous search
+    (:meth:`pipeline.geometry.TriangleLocator.reference_intersect`)."""
     d = ends - starts
     length = np.linalg.norm(d, axis=1)
     out = np.zeros(len(length), bool)
     ok = length > 1e-3
     if ok.any():
         u = d[ok] / length[ok, None]
-        t2, _ = _reference_intersect(face_loc, starts[ok] + 1e-3 * u, u, length[ok])
+        t2, _ = face_loc.reference_intersect(starts[ok] + 1e-3 * u, u, length[ok])
         hit = np.isfinite(t2) & (t2 < length[ok] - 2e-3)
         out[np.flatnonzero(ok)[hit]] = True
     return out
@@ -446,7 +447,7 @@ def _cone_directions(inward: np.ndarray, tilts_deg=(20.0, 40.0, 60.0), n_azimuth
 def _repair(p, inward, loc, chk: _SpringCheck):
     """Re-aim flagged main springs: the nearest skull point, else the shortest of a cone of
     rays about the inward normal (tilts 20, 40, 60 degrees) that stays in the head."""
-    cp, ct, cd = loc.closest(p)
+    cp, ct, _, cd = loc.closest(p)
     comp, air, bad = chk.check(p, cp, inward)
     ok = ~bad
     todo = np.flatnonzero(~ok)

@@ -11,26 +11,16 @@ from pipeline.acquisition import (
     check_uv_triangulation,
     face_surface,
     grid_mesh,
-    point_to_surface_distance,
     reduce_face,
     regular_reduction,
     surface_deviation,
 )
-from pipeline.acquisition._reduction import _rasterize, point_triangle_distance
+from pipeline.acquisition._reduction import _rasterize
 from pipeline.errors import GeometryError, InputError
+from pipeline.geometry import TriangleLocator
 
 
-def test_point_triangle_distance_matches_the_analytic_cases():
-    a, b, c = np.array([0.0, 0, 0]), np.array([2.0, 0, 0]), np.array([0.0, 2, 0])
-    p = np.array([[0.5, 0.5, 3.0], [3.0, 0.0, 0.0], [-1.0, -1.0, 0.0], [2.0, 2.0, 0.0],
-                  [1.0, -2.0, 1.0]])
-    want = [3.0, 1.0, np.sqrt(2.0), np.sqrt(2.0), np.sqrt(5.0)]
-    n = len(p)
-    got = point_triangle_distance(p, np.tile(a, (n, 1)), np.tile(b, (n, 1)), np.tile(c, (n, 1)))
-    np.testing.assert_allclose(got, want, atol=1e-12)
-
-
-def test_point_to_surface_distance_agrees_with_vtk(phantom_scan):
+def test_closest_point_distance_agrees_with_vtk_on_a_reduced_face(phantom_scan):
     from vtkmodules.util.numpy_support import vtk_to_numpy
     from vtkmodules.vtkFiltersGeneral import vtkDistancePolyDataFilter
 
@@ -39,7 +29,7 @@ def test_point_to_surface_distance_agrees_with_vtk(phantom_scan):
 
     full = grid_mesh(phantom_scan.grid)
     red = adaptive_reduction(phantom_scan.grid, full, 800)
-    ours = point_to_surface_distance(full.points, red.points, red.triangles)
+    ours = TriangleLocator(red.points, red.triangles).closest(full.points).distance
     f = vtkDistancePolyDataFilter()
     f.SetInputData(0, polydata_from_arrays(full.points, triangles=full.triangles))
     f.SetInputData(1, polydata_from_arrays(red.points, triangles=red.triangles))
@@ -47,21 +37,6 @@ def test_point_to_surface_distance_agrees_with_vtk(phantom_scan):
     f.ComputeSecondDistanceOff()
     vtk_d = vtk_to_numpy(run_algorithm(f).GetPointData().GetArray("Distance"))
     np.testing.assert_allclose(ours, vtk_d, atol=1e-6)
-
-
-def test_point_to_surface_distance_finds_a_large_triangle_far_from_its_centroid():
-    # one big triangle in z = 0 and a cluster of 30 small ones at z = 4 above the query:
-    # the nearest centroids are all small triangles', the nearest surface is the big one
-    big = np.array([[-100.0, -100.0, 0.0], [200.0, -100.0, 0.0], [-100.0, 200.0, 0.0]])
-    rng = np.random.default_rng(2)
-    small = (rng.uniform(-3.0, 3.0, (30, 1, 3)) * [1, 1, 0] + [30.0, 30.0, 4.0]
-             + np.array([[0, 0, 0], [0.5, 0, 0], [0, 0.5, 0]]))
-    small[0] = [[29.0, 29.0, 4.0], [31.0, 29.0, 4.0], [29.0, 31.0, 4.0]]  # over the queries
-    pts = np.concatenate([big, small.reshape(-1, 3)])
-    tris = np.arange(len(pts)).reshape(-1, 3)
-    q = np.array([[30.0, 30.0, 1.0], [30.0, 30.0, 3.5]])
-    d = point_to_surface_distance(q, pts, tris, k=4)
-    np.testing.assert_allclose(d, [1.0, 0.5], atol=1e-12)
 
 
 def test_rasterize_covers_a_lattice_square_exactly():

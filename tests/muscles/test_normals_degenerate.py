@@ -6,28 +6,26 @@ import numpy as np
 import pytest
 
 from pipeline.errors import GeometryError
-from pipeline.muscles import vertex_normals
+from pipeline.muscles import SkinSurface
 
 
-def test_a_vertex_on_zero_area_triangles_takes_its_neighbours_normal():
+def test_a_zero_area_triangle_does_not_stop_the_normals():
     # a flat square (normal +z) with one extra vertex on an edge, joined by a zero-area
     # triangle only: marching cubes leaves such slivers on real bone
     p = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0, 0]], float)
     t = np.array([[0, 1, 2], [0, 2, 3], [0, 4, 1]])
-    n = vertex_normals(p, t)
-    np.testing.assert_allclose(n[4], [0, 0, 1], atol=1e-12)
-    np.testing.assert_allclose(n[:4], np.tile([0, 0, 1.0], (4, 1)), atol=1e-12)
+    s = SkinSurface(p, t)
+    assert len(s.triangles) == 2  # the sliver is dropped
+    np.testing.assert_allclose(s.normals[:4], np.tile([0, 0, 1.0], (4, 1)), atol=1e-12)
 
 
-def test_a_mesh_of_only_degenerate_triangles_is_still_an_error():
+def test_a_surface_of_only_degenerate_triangles_is_still_an_error():
     p = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], float)
     with pytest.raises(GeometryError, match="degenerate"):
-        vertex_normals(p, np.array([[0, 1, 2]]))
+        _ = SkinSurface(p, np.array([[0, 1, 2]])).normals
 
 
 def test_a_collapsed_patch_of_bone_gives_no_closest_point():
-    from pipeline.muscles import SkinSurface
-
     # a flat square and, 5 mm away, a patch of three coincident vertices (marching cubes
     # collapses a pinched voxel configuration so): placement queries must still work and
     # land on the square

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from pipeline.errors import InputError
-from pipeline.tissue import TriangleLocator, UVCanvas
+from pipeline.geometry import TriangleLocator
+from pipeline.tissue import UVCanvas
 from pipeline.tissue._maps import _reference_locate_pixels, locate_pixels
 from pipeline.tissue._model import _crosses_face, _reference_crosses_face
-from pipeline.tissue._raycast import _reference_intersect
 from pipeline.tissue._stiffness import class_indicators, fraction_lengths, sample_fractions
 from pipeline.tissue._table import default_tissue_table
 
@@ -106,7 +106,7 @@ def test_first_hits_equal_the_brute_force_and_the_previous_search(wavy):
         assert hit_own.all()
         np.testing.assert_array_equal(np.maximum(t_own, 0.0), t[hit])
         np.testing.assert_array_equal(tri[~hit], trib[~hit])
-        tr, trr = _reference_intersect(loc, o, u, max_t)
+        tr, trr = loc.reference_intersect(o, u, max_t)
         np.testing.assert_array_equal(t, tr)
         np.testing.assert_array_equal(tri, trr)
         # any_hit(b) is intersect(m)[0] < b
@@ -154,7 +154,7 @@ def test_hits_on_shared_edges_keep_the_previous_search_choice():
     d = np.tile([0.0, 0.0, -1.0], (len(o), 1))
     t, tri = loc.intersect(o, d, 10.0)
     np.testing.assert_array_equal(t, np.full(len(o), 3.0))
-    tr, trr = _reference_intersect(loc, o, d, 10.0)
+    tr, trr = loc.reference_intersect(o, d, 10.0)
     np.testing.assert_array_equal(tri, trr)
     # the chosen triangle contains the hit point
     corners = pts[tris[tri]]

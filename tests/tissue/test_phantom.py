@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from pipeline import tissue
+from pipeline import geometry, tissue
 from pipeline.io import read_vtp
 
 acquisition = pytest.importorskip("pipeline.acquisition")
@@ -44,8 +44,8 @@ def test_every_face_node_above_the_jaw_line_has_a_main_spring_on_bone(small):
     assert m.counts["nodes_without_skull"] + m.counts["dropped_main"] == int((main < 0).sum())
     # anchors lie on the skull surface ...
     skull = tissue.as_surface(read_vtp(d / "skull.vtp"), "skull")
-    _, _, dist = tissue.TriangleLocator(skull.points, skull.triangles).closest(
-        m.anchor[main[main >= 0]])
+    dist = geometry.TriangleLocator(skull.points, skull.triangles).closest(
+        m.anchor[main[main >= 0]]).distance
     assert dist.max() < 1e-6
     # ... which is on the phantom's bone to the label resolution (3 mm voxels)
     bd = np.abs(ph.bone_distance(m.anchor[main[main >= 0]]))

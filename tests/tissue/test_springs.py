@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline import tissue
+from pipeline import geometry, tissue
 from pipeline.errors import GeometryError
 
 from ._synthetic import cylinder_head, cylinder_labels
@@ -64,9 +64,8 @@ def test_nodes_beyond_the_skull_fall_back_to_the_nearest_skull_point():
     assert above.any()
     assert (m.projection[main][above] == 2).all()
     assert (m.projection[main][~above] == 0).all()
-    loc = tissue.TriangleLocator(skull["points"], skull["triangles"])
-    cp, _, _ = loc.closest(p[above])
-    np.testing.assert_allclose(m.anchor[main][above], cp, atol=1e-9)
+    loc = geometry.TriangleLocator(skull["points"], skull["triangles"])
+    np.testing.assert_allclose(m.anchor[main][above], loc.closest(p[above]).points, atol=1e-9)
 
 
 def test_grazing_normal_rays_use_the_axis_fallback():

@@ -1,4 +1,4 @@
-"""Vectorised ray casting and closest points on a triangle mesh (numpy + scipy only).
+"""The triangle locator: ray casting and closest points on a triangle mesh (numpy + scipy).
 
 Ray queries (:meth:`TriangleLocator.intersect`, :meth:`TriangleLocator.any_hit`)
 find candidate triangles with uniform grids: each cell lists the triangles
@@ -20,9 +20,9 @@ once a hit before the window's end is known. The exact test is
 Moller-Trumbore ("Fast, minimum storage ray-triangle intersection",
 J. Graphics Tools 2 (1997) 21-28), the same per pair as before.
 
-:func:`_reference_intersect` is the previous search (k-d trees over triangle
-centroids grouped by size, balls of radius ``s/2 + R`` around samples spaced
-``s = max(R, 0.25)``), kept as the baseline that the tests and
+:meth:`TriangleLocator.reference_intersect` is the previous search (k-d trees
+over triangle centroids grouped by size, balls of radius ``s/2 + R`` around
+samples spaced ``s = max(R, 0.25)``), kept as the baseline that the tests and
 ``benchmarks/tissue.py`` compare with. Both give every hit triangle the same
 exact test, so they find the same hits and first-hit distances; where a
 first hit is exactly tied between triangles (a ray through an edge or a
@@ -30,18 +30,25 @@ vertex) the previous search's choice is kept. Only a ray within ~1e-9 rad
 of a triangle's plane, where the exact test itself is ill-conditioned,
 could be decided differently by the two (or by an all-pairs test).
 
-Closest points use the k-d trees and the region test of C. Ericson,
-"Real-Time Collision Detection" (2005), sec. 5.1.5.
+Closest points (:meth:`TriangleLocator.closest`) are exact: the distance to
+the nearest triangle centroid bounds the distance to the mesh from above, so
+the closest triangle has its centroid within that bound plus its own
+centroid-to-corner radius; k-d trees over the centroids, one per group of
+triangles of similar size (radii within a factor 2), list those candidates,
+and :func:`closest_on_triangles` (Ericson's regions) decides among them.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
+from ._closest import closest_on_triangles
 
-__all__ = ["TriangleLocator"]
+__all__ = ["TriangleLocator", "ClosestPoints"]
 
 # Rays per batch of the reference search and of closest points: bounds the temporaries.
 _CHUNK = 1024
@@ -130,21 +137,47 @@ class _Grid:
         return np.where(inside, flat, -1)
 
 
+class ClosestPoints(NamedTuple):
+    """What :meth:`TriangleLocator.closest` finds for (Q,) query points."""
+
+    #: (Q, 3) the closest mesh points, mm.
+    points: np.ndarray
+    #: (Q,) int, the triangle each lies on.
+    triangle: np.ndarray
+    #: (Q, 3) their barycentric coordinates in that triangle.
+    bary: np.ndarray
+    #: (Q,) |query - closest|, mm.
+    distance: np.ndarray
+
+
 class TriangleLocator:
     """Ray and closest-point queries on a triangle mesh.
+
+    One type for every stage: the tissue springs' rays and nearest bone, the
+    muscles' attachments on skin and bone, the surgery's landmarks and
+    collision probes. Vertices in no triangle are ignored.
 
     Parameters
     ----------
     points : (P, 3) float
         Vertex coordinates, mm.
     triangles : (T, 3) int
+
+    Raises
+    ------
+    InputError
+        Points not (P, 3) and finite, no triangles, or indices outside 0..P-1.
     """
 
     def __init__(self, points: np.ndarray, triangles: np.ndarray) -> None:
         pts = np.asarray(points, float)
         tris = np.asarray(triangles, np.int64)
+        if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(pts).all():
+            raise InputError(f"points must be a finite (P, 3) array, got shape {pts.shape}")
         if tris.ndim != 2 or tris.shape[1] != 3 or len(tris) == 0:
             raise InputError(f"triangles must have shape (T, 3) with T >= 1, got {tris.shape}")
+        if tris.min() < 0 or tris.max() >= len(pts):
+            raise InputError(f"triangles refer to vertices outside 0..{len(pts) - 1}")
         self.points, self.triangles = pts, tris
         self.v0 = pts[tris[:, 0]]
         self.e1 = pts[tris[:, 1]] - self.v0
@@ -268,7 +301,7 @@ class TriangleLocator:
         """Give tied rays the triangle the previous search chose (in place).
 
         Where a ray's first hit is on an edge or vertex (several triangles hit at
-        exactly the same t), the previous search (:func:`_reference_intersect`)
+        exactly the same t), the previous search (:meth:`reference_intersect`)
         took the first in its k-d tree order, which depends on the batch of
         rays (``_CHUNK``) it was searched with; the triangle matters to the
         caller (its normal decides whether the hit is grazing). Tied rays are
@@ -277,7 +310,7 @@ class TriangleLocator:
         """
         for k in np.unique(rays // _CHUNK):
             s = slice(k * _CHUNK, (k + 1) * _CHUNK)
-            _, tri = _reference_intersect(self, o[s], d[s], tmax[s])
+            _, tri = self.reference_intersect(o[s], d[s], tmax[s])
             sel = rays[(rays >= k * _CHUNK) & (rays < (k + 1) * _CHUNK)]
             tri_out[sel] = tri[sel - k * _CHUNK]
 
@@ -427,24 +460,38 @@ class TriangleLocator:
         return t, hit
 
     # -- closest points ----------------------------------------------------------
-    def closest(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Closest mesh point to each query point.
+    def closest(self, queries) -> ClosestPoints:
+        """The closest mesh point to each query point (exact; module docstring).
+
+        Parameters
+        ----------
+        queries : (Q, 3) array_like of float
+            Points, mm.
 
         Returns
         -------
-        points : (Q, 3) float
-            Closest points on the mesh, mm.
-        tri : (Q,) int
-            Triangle holding each closest point.
-        dist : (Q,) float
-            Distances, mm.
+        ClosestPoints
+            ``points`` (Q, 3) mm, ``triangle`` (Q,), ``bary`` (Q, 3), ``distance`` (Q,)
+            mm. Of triangles equally close (a closest point on an edge or a
+            vertex), the one of the group of smallest triangles, then of smallest index.
+
+        Raises
+        ------
+        InputError
+            Queries not of shape (Q, 3) or not finite.
         """
-        q = np.asarray(query, float).reshape(-1, 3)
+        q = np.asarray(queries, dtype=np.float64)
+        if q.shape[-1:] != (3,) or q.ndim > 2:
+            raise InputError(f"closest: queries must have shape (Q, 3), got {q.shape}")
+        q = q.reshape(-1, 3)
+        if not np.isfinite(q).all():
+            raise InputError("closest: queries contain NaN or inf")
         # Upper bound of the distance: to the nearest centroid; a triangle closer
         # than that has its centroid within bound + R (of its group).
         d0, _ = self._tree.query(q)
         out_p = np.zeros_like(q)
         out_t = np.full(len(q), -1, np.int64)
+        out_b = np.zeros_like(q)
         out_d = np.full(len(q), np.inf)
         for idx, radius, tree in self._groups:
             for s in range(0, len(q), _CHUNK):
@@ -455,106 +502,65 @@ class TriangleLocator:
                     continue
                 cand = idx[np.concatenate([np.asarray(x, np.int64) for x in lists])]
                 qi = np.repeat(np.arange(len(qc)), lens)
-                cp = _closest_on_triangles(qc[qi], self.v0[cand], self.v0[cand] + self.e1[cand],
-                                           self.v0[cand] + self.e2[cand])
+                corners = self.triangles[cand]
+                cp, bary = closest_on_triangles(qc[qi], self.points[corners[:, 0]],
+                                                self.points[corners[:, 1]],
+                                                self.points[corners[:, 2]])
                 dist = np.linalg.norm(cp - qc[qi], axis=1)
                 order = np.lexsort((dist, qi))
-                qi, cand, dist, cp = qi[order], cand[order], dist[order], cp[order]
+                qi, cand, dist, cp, bary = qi[order], cand[order], dist[order], cp[order], \
+                    bary[order]
                 first = np.r_[True, qi[1:] != qi[:-1]]
                 r = s + qi[first]
                 better = dist[first] < out_d[r]
                 out_p[r[better]] = cp[first][better]
                 out_t[r[better]] = cand[first][better]
+                out_b[r[better]] = bary[first][better]
                 out_d[r[better]] = dist[first][better]
-        return out_p, out_t, out_d
+        return ClosestPoints(out_p, out_t, out_b, out_d)
 
+    def reference_intersect(self, origins: np.ndarray, directions: np.ndarray, max_t
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`intersect` by the previous k-d tree search (the baseline).
 
-def _reference_intersect(loc: TriangleLocator, origins: np.ndarray, directions: np.ndarray,
-                         max_t) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`TriangleLocator.intersect` by the previous k-d tree search (the baseline).
-
-    Candidates: triangles whose centroid lies within ``s/2 + R`` of a sample
-    spaced ``s = max(R, 0.25)`` along the ray (``R`` the group's largest
-    centroid-vertex distance); the exact test as in the grid search, with the
-    determinant scale computed per pair as it was. Ties in t go to the first
-    candidate found.
-    """
-    o = np.asarray(origins, float).reshape(-1, 3)
-    d = np.asarray(directions, float).reshape(-1, 3)
-    t_out = np.full(len(o), np.inf)
-    tri_out = np.full(len(o), -1, np.int64)
-    tmax = np.broadcast_to(np.asarray(max_t, float), (len(o),))
-    if len(o) == 0:
+        Candidates: triangles whose centroid lies within ``s/2 + R`` of a sample
+        spaced ``s = max(R, 0.25)`` along the ray (``R`` the group's largest
+        centroid-vertex distance); the exact test as in the grid search, with the
+        determinant scale computed per pair as it was. Ties in t go to the first
+        candidate found.
+        """
+        o = np.asarray(origins, float).reshape(-1, 3)
+        d = np.asarray(directions, float).reshape(-1, 3)
+        t_out = np.full(len(o), np.inf)
+        tri_out = np.full(len(o), -1, np.int64)
+        tmax = np.broadcast_to(np.asarray(max_t, float), (len(o),))
+        if len(o) == 0:
+            return t_out, tri_out
+        for idx, radius, tree in self._groups:
+            step = max(radius, 0.25)
+            ts = np.arange(0.0, float(tmax.max()) + step, step)
+            ball = step / 2.0 + radius
+            for s in range(0, len(o), _CHUNK):
+                oc, dc, mc = o[s:s + _CHUNK], d[s:s + _CHUNK], tmax[s:s + _CHUNK]
+                # only the samples a ray needs: t_j <= its own max_t + step
+                ray_of, j_of = np.nonzero(ts[None, :] <= mc[:, None] + step)
+                samples = oc[ray_of] + ts[j_of, None] * dc[ray_of]
+                pairs = cKDTree(samples).sparse_distance_matrix(tree, ball,
+                                                                output_type="ndarray")
+                if len(pairs) == 0:
+                    continue
+                ray = ray_of[pairs["i"].astype(np.int64)]
+                cand = idx[pairs["j"].astype(np.int64)]
+                t, hit = self._moller_trumbore(oc[ray], dc[ray], cand)
+                hit &= (t >= -1e-9) & (t <= mc[ray])
+                if not hit.any():
+                    continue
+                ray, cand, t = ray[hit], cand[hit], np.maximum(t[hit], 0.0)
+                order = np.lexsort((t, ray))
+                ray, cand, t = ray[order], cand[order], t[order]
+                first = np.r_[True, ray[1:] != ray[:-1]]
+                r, c, tt = s + ray[first], cand[first], t[first]
+                better = tt < t_out[r]
+                t_out[r[better]] = tt[better]
+                tri_out[r[better]] = c[better]
         return t_out, tri_out
-    for idx, radius, tree in loc._groups:
-        step = max(radius, 0.25)
-        ts = np.arange(0.0, float(tmax.max()) + step, step)
-        ball = step / 2.0 + radius
-        for s in range(0, len(o), _CHUNK):
-            oc, dc, mc = o[s:s + _CHUNK], d[s:s + _CHUNK], tmax[s:s + _CHUNK]
-            # only the samples a ray needs: t_j <= its own max_t + step
-            ray_of, j_of = np.nonzero(ts[None, :] <= mc[:, None] + step)
-            samples = oc[ray_of] + ts[j_of, None] * dc[ray_of]
-            pairs = cKDTree(samples).sparse_distance_matrix(tree, ball, output_type="ndarray")
-            if len(pairs) == 0:
-                continue
-            ray = ray_of[pairs["i"].astype(np.int64)]
-            cand = idx[pairs["j"].astype(np.int64)]
-            t, hit = loc._moller_trumbore(oc[ray], dc[ray], cand)
-            hit &= (t >= -1e-9) & (t <= mc[ray])
-            if not hit.any():
-                continue
-            ray, cand, t = ray[hit], cand[hit], np.maximum(t[hit], 0.0)
-            order = np.lexsort((t, ray))
-            ray, cand, t = ray[order], cand[order], t[order]
-            first = np.r_[True, ray[1:] != ray[:-1]]
-            r, c, tt = s + ray[first], cand[first], t[first]
-            better = tt < t_out[r]
-            t_out[r[better]] = tt[better]
-            tri_out[r[better]] = c[better]
-    return t_out, tri_out
-
-
-def _closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Closest point on triangle (a, b, c) to p, row-wise (Ericson 2005, sec. 5.1.5)."""
-
-    def dot(x, y):
-        return np.einsum("ij,ij->i", x, y)
-
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = dot(ab, ap), dot(ac, ap)
-    bp = p - b
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    cp = p - c
-    d5, d6 = dot(ab, cp), dot(ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    denom = va + vb + vc
-    with np.errstate(divide="ignore", invalid="ignore"):
-        v_in = vb / denom
-        w_in = vc / denom
-        out = a + ab * v_in[:, None] + ac * w_in[:, None]
-        # edge regions
-        v_ab = d1 / (d1 - d3)
-        m = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out[m] = (a + ab * v_ab[:, None])[m]
-        w_ac = d2 / (d2 - d6)
-        m2 = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        out[m2] = (a + ac * w_ac[:, None])[m2]
-        w_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        m3 = (va <= 0) & ((d4 - d3) >= 0) & ((d5 - d6) >= 0)
-        out[m3] = (b + (c - b) * w_bc[:, None])[m3]
-    # vertex regions (take precedence)
-    ma = (d1 <= 0) & (d2 <= 0)
-    out[ma] = a[ma]
-    mb = (d3 >= 0) & (d4 <= d3)
-    out[mb] = b[mb]
-    mc = (d6 >= 0) & (d5 <= d6)
-    out[mc] = c[mc]
-    bad = ~np.isfinite(out).all(axis=1)
-    if bad.any():  # degenerate triangle: fall back to its nearest vertex
-        cands = np.stack([a[bad], b[bad], c[bad]], 1)
-        k = np.argmin(np.linalg.norm(cands - p[bad][:, None], axis=2), axis=1)
-        out[bad] = cands[np.arange(len(k)), k]
-    return out
