@@ -63,7 +63,7 @@ from ._segments import BASE_SEGMENTS, SkullSegments
 
 __all__ = ["FaceModel", "SoftTissue", "SurgeryResult", "FaceSolver", "simulate_surgery",
            "spring_displacements", "jaw_rotation_anchor_displacements", "segment_collisions",
-           "move_muscles", "vertex_normals", "RATIO_PAIRS"]
+           "move_muscles", "RATIO_PAIRS"]
 
 #: Soft-tissue / bony landmark pairs of the movement-ratio table.
 RATIO_PAIRS = (("pogonion", "bony_pogonion"), ("labrale_inferius", "lower_incisor"),
@@ -72,15 +72,10 @@ RATIO_PAIRS = (("pogonion", "bony_pogonion"), ("labrale_inferius", "lower_inciso
 MIN_BONE_MOVE_MM = 0.1
 
 
-def vertex_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(N, 3) area-weighted unit vertex normals (winding gives the side; zero where unused
-    or degenerate), :func:`pipeline.geometry.vertex_normals`."""
-    return geometry.vertex_normals(points, triangles, degenerate="zero")
-
-
 def _outward(points, triangles, centre) -> np.ndarray:
-    """Vertex normals flipped as a whole so that most point away from ``centre``."""
-    n = vertex_normals(points, triangles)
+    """Vertex normals (zero where unused or degenerate) flipped as a whole so that most point
+    away from ``centre``."""
+    n = geometry.vertex_normals(points, triangles, degenerate="zero")
     if np.sum(np.einsum("ij,ij->i", n, np.asarray(points) - centre)) < 0:
         n = -n
     return n
@@ -333,12 +328,11 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
     for b in np.unique(skull.base):
         sel = skull.base[tris[:, 0]] == b
         if sel.any():
-            nb = vertex_normals(p, tris[sel])
+            nb = geometry.vertex_normals(p, tris[sel], degenerate="zero")
             vm = skull.base == b
             flip = np.sum(np.einsum("ij,ij->i", nb[vm], p[vm] - p[vm].mean(0))) < 0
             normals[vm] = -nb[vm] if flip else nb[vm]
-            t = tris[sel]
-            fn = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
+            fn = geometry.triangle_cross(p, tris[sel])
             fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
             face_n[sel] = -fn if flip else fn
     rng = np.random.default_rng(seed)

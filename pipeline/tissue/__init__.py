@@ -64,7 +64,7 @@ from ._stiffness import (
     series_stiffness,
     template_run_lengths,
 )
-from ._surface import Surface, as_surface, vertex_areas, vertex_normals
+from ._surface import Surface, as_surface
 from ._table import (
     DEFAULT_LABELS,
     DEFAULT_MODULI_KPA,
@@ -85,6 +85,6 @@ __all__ = [
     "image_from_element_values", "image_from_vertex_values", "load_tissue_table", "locate_pixels",
     "map_values_at", "maps_from_vtp", "pixel_to_uv", "read_map_image", "run_lengths", "run_tissue",
     "sample_classes", "sample_fractions", "series_stiffness", "skin_tensors", "springs_polydata",
-    "stiffness_image", "summary", "template_run_lengths", "uv_to_pixel", "vertex_areas",
-    "vertex_normals", "write_colour_png", "write_map_png", "write_stiffness_png",
+    "stiffness_image", "summary", "template_run_lengths", "uv_to_pixel",
+    "write_colour_png", "write_map_png", "write_stiffness_png",
 ]

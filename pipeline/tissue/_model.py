@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GeometryError, InputError
-from ..geometry import TriangleLocator
+from ..geometry import TriangleLocator, vertex_areas, vertex_normals
 from ..io import Volume
 from ._maps import (
     MAP_NAMES,
@@ -66,7 +66,7 @@ from ._stiffness import (
     series_stiffness,
     template_run_lengths,
 )
-from ._surface import Surface, as_surface, vertex_areas, vertex_neighbours, vertex_normals
+from ._surface import Surface, as_surface, vertex_neighbours
 from ._table import TissueTable, default_tissue_table, load_tissue_table
 
 __all__ = ["TissueModel", "build_tissue_model", "MAIN", "STRUT", "FLAG_AIR", "FLAG_REPAIRED",
@@ -245,7 +245,7 @@ def _check_labels(labels: Volume, ct: Volume | None, face_points: np.ndarray,
 
 
 def _outward_normals(face: Surface, skull_centroid: np.ndarray) -> np.ndarray:
-    n = vertex_normals(face.points, face.triangles)
+    n = vertex_normals(face.points, face.triangles, rel_tol=1e-12)
     # The winding should give outward normals (acquisition: CCW in (u, v));
     # trust the majority of nodes against the skull's centroid either way.
     towards = np.einsum("ij,ij->i", n, skull_centroid[None, :] - face.points)

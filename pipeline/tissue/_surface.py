@@ -15,11 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import geometry
 from ..errors import InputError
 
-__all__ = ["Surface", "as_surface", "vertex_normals", "vertex_areas", "vertex_neighbours",
-           "boundary_vertices"]
+__all__ = ["Surface", "as_surface", "vertex_neighbours", "boundary_vertices"]
 
 
 @dataclasses.dataclass
@@ -111,20 +109,6 @@ def as_surface(obj: Any, name: str) -> Surface:
         raise InputError(f"{name}: triangle indices outside 0..{len(pts) - 1}")
     surf.points, surf.triangles = pts, tris
     return surf
-
-
-def vertex_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """(N, 3) unit vertex normals, area weighted (:func:`pipeline.geometry.vertex_normals`).
-
-    Raises
-    ------
-    GeometryError
-        A vertex whose adjacent triangles are all degenerate (zero normal).
-    """
-    return geometry.vertex_normals(points, tris, degenerate="raise", rel_tol=1e-12)
-
-
-vertex_areas = geometry.vertex_areas
 
 
 def vertex_neighbours(n: int, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
