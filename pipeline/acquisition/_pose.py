@@ -24,12 +24,6 @@ from scipy import ndimage
 
 __all__ = ["symmetry_plane", "head_rotation"]
 
-def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
-
 
 def _normal(yaw: float, roll: float) -> np.ndarray:
     """The lateral unit normal of a midsagittal plane: +x turned by yaw about z, then
