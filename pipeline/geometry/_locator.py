@@ -155,7 +155,7 @@ class TriangleLocator:
 
     One type for every stage: the tissue springs' rays and nearest bone, the
     muscles' attachments on skin and bone, the surgery's landmarks and
-    collision probes. Vertices in no triangle are ignored.
+    collision probes. Vertices in no triangle take no part in the queries.
 
     Parameters
     ----------
