@@ -39,7 +39,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pipeline import facs as F  # noqa: E402
-from pipeline import fem  # noqa: E402
 from pipeline import muscles as M  # noqa: E402
 
 

@@ -179,7 +179,7 @@ def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, A
 
     Returns
     -------
-    pipeline.surgery.Cut
+    pipeline.geometry.Cut
         ``segment`` "skull", ``positive`` "mandible", unit normals, world LPS mm.
 
     Raises
@@ -284,7 +284,7 @@ def read_mandible_cut(path: str | os.PathLike, *, landmarks: Mapping[str, Any] |
 
     Returns
     -------
-    pipeline.surgery.Cut
+    pipeline.geometry.Cut
 
     Raises
     ------
@@ -309,7 +309,7 @@ def _load_mandible_cut(obj: Any, landmarks: Mapping[str, Any] | None
     elif isinstance(obj, (str, os.PathLike)):
         data, source, name = _read_cut_file(obj), f"mandible cut file {Path(obj)}", Path(obj).stem
     else:
-        raise InputError(f"mandible_cut must be a pipeline.surgery.Cut, a mapping or a "
+        raise InputError(f"mandible_cut must be a pipeline.geometry.Cut, a mapping or a "
                          f".json/.toml path; got {type(obj).__name__}")
     cut = mandible_cut_from_spec(data, landmarks=landmarks, source=source, name=name)
     spec = data
@@ -383,7 +383,7 @@ def skull_surface(
     step_mm : float or None
         Marching-cubes step in mm (rounded to whole voxels, at least one);
         None: every voxel.
-    mandible_cut : pipeline.surgery.Cut, mapping or path, optional
+    mandible_cut : pipeline.geometry.Cut, mapping or path, optional
         The user's cut of the mandible (module docstring): a ``Cut`` with
         segment "skull" and positive "mandible", a cut spec mapping
         (:func:`mandible_cut_from_spec`) or a ``.json``/``.toml`` file

@@ -248,14 +248,13 @@ class Surface:
         uv = None if uv is None else np.einsum("qk,qkd->qd", bary, uv[idx])
         return cp, dist, n, uv
 
-    def closest_triangles(self, queries, *, candidates: int = 12):
-        """Closest points of (Q, 3) queries with their triangle (an index into
-        ``surface_triangles``), barycentric coordinates and distance."""
-        from ..muscles._geometry import ClosestPointIndex  # MERGE: geometry's locator
-
-        index = self._cached("index", lambda: ClosestPointIndex(
+    def closest_triangles(self, queries):
+        """Closest points of (Q, 3) queries (:class:`pipeline.geometry.TriangleLocator`,
+        exact): ``(points, triangle, bary, distance)``, the triangle an index into
+        ``surface_triangles``."""
+        locator = self._cached("locator", lambda: geometry.TriangleLocator(
             self._points, self.surface_triangles))
-        return index.query(queries, candidates=candidates)
+        return locator.closest(queries)
 
     @classmethod
     def from_polydata(cls, poly, name: str = "surface") -> Surface:

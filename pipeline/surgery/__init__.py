@@ -3,7 +3,7 @@
 The skull surface is cut by planes into named bone segments
 (:func:`cut_skull`; presets Le Fort I, bilateral sagittal split,
 genioplasty in ``data/cuts.toml``, placed relative to landmarks), each
-segment is moved by a rigid transform (:class:`RigidTransform`), every
+segment is moved by a rigid transform (:class:`pipeline.geometry.RigidTransform`), every
 tissue spring whose anchor lies on a moved segment gets the target
 displacement of that motion, and the FEM gives the post-operative face
 (:func:`simulate_surgery`). A plan is a TOML/JSON file of cuts and moves
@@ -30,8 +30,9 @@ plan, condylar_axis=...)`` with a :class:`pipeline.model.Surface` face and a
 The jaw part of AUs 25-27: :func:`jaw_rotation_anchor_displacements`.
 """
 
-from ._demo import DEMO_PLANS, SMILE_MUSCLES, run_surgery_demo
-from ._outputs import landmark_table_csv, write_profile_png, write_surgery_outputs
+# the demo's surgery step (``facefem demo``): importable, not part of __all__
+from ._demo import run_surgery_demo as run_surgery_demo
+from ._outputs import landmark_table_csv, write_surgery_outputs
 from ._plan import (
     LIMITS,
     PLAN_PRESETS,
@@ -43,13 +44,10 @@ from ._plan import (
     parse_plan,
     realise_plan,
 )
-from ._rigid import RigidTransform, check_rigid, rotation_about_axis
 from ._run import read_surgery_model, run_surgery, simulate_model
 from ._segments import (
     BASE_SEGMENTS,
     BONY_LANDMARKS,
-    Cut,
-    HalfSpace,
     SkullSegments,
     cut_skull,
     load_cut_presets,
@@ -70,13 +68,11 @@ from ._simulate import (
 )
 
 __all__ = [
-    "BASE_SEGMENTS", "BONY_LANDMARKS", "Cut", "DEMO_PLANS", "HalfSpace", "LIMITS", "Move",
-    "PLAN_PRESETS", "RATIO_PAIRS", "RealisedPlan", "RigidTransform", "SMILE_MUSCLES",
-    "SkullSegments", "SurgeryPlan", "SurgeryResult", "check_rigid", "cut_skull",
+    "BASE_SEGMENTS", "BONY_LANDMARKS", "LIMITS", "Move", "PLAN_PRESETS", "RATIO_PAIRS",
+    "RealisedPlan", "SkullSegments", "SurgeryPlan", "SurgeryResult", "cut_skull",
     "expression_displacement", "hinge_transform", "jaw_rotation",
     "jaw_rotation_anchor_displacements", "landmark_table_csv", "load_cut_presets", "load_plan",
     "move_muscles", "parse_plan", "preset_cuts", "read_surgery_model", "realise_plan",
-    "reference_points", "rotation_about_axis", "run_surgery", "run_surgery_demo",
-    "segment_collisions", "segment_labels", "simulate_model", "simulate_surgery",
-    "spring_displacements", "write_profile_png", "write_surgery_outputs",
+    "reference_points", "run_surgery", "segment_collisions", "segment_labels", "simulate_model",
+    "simulate_surgery", "spring_displacements", "write_surgery_outputs",
 ]

@@ -57,15 +57,14 @@ import numpy as np
 
 from .. import geometry
 from ..errors import GeometryError, InputError
+from ..geometry import RigidTransform
 from ..model import FaceSolver, SoftTissue, Surface
 from ._plan import LIMITS, RealisedPlan, SurgeryPlan, hinge_transform, realise_plan
-from ._rigid import RigidTransform
 from ._segments import BASE_SEGMENTS, SkullSegments
 
 __all__ = ["SurgeryResult", "simulate_surgery",
            "spring_displacements", "jaw_rotation_anchor_displacements", "segment_collisions",
-           "winding_number",
-           "move_muscles", "vertex_normals", "RATIO_PAIRS"]
+           "move_muscles", "RATIO_PAIRS"]
 
 #: Soft-tissue / bony landmark pairs of the movement-ratio table.
 RATIO_PAIRS = (("pogonion", "bony_pogonion"), ("labrale_inferius", "lower_incisor"),
@@ -74,15 +73,10 @@ RATIO_PAIRS = (("pogonion", "bony_pogonion"), ("labrale_inferius", "lower_inciso
 MIN_BONE_MOVE_MM = 0.1
 
 
-def vertex_normals(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(N, 3) area-weighted unit vertex normals (winding gives the side; zero where unused
-    or degenerate), :func:`pipeline.geometry.vertex_normals`."""
-    return geometry.vertex_normals(points, triangles, degenerate="zero")
-
-
 def _outward(points, triangles, centre) -> np.ndarray:
-    """Vertex normals flipped as a whole so that most point away from ``centre``."""
-    n = vertex_normals(points, triangles)
+    """Vertex normals (zero where unused or degenerate) flipped as a whole so that most point
+    away from ``centre``."""
+    n = geometry.vertex_normals(points, triangles, degenerate="zero")
     if np.sum(np.einsum("ij,ij->i", n, np.asarray(points) - centre)) < 0:
         n = -n
     return n
@@ -194,12 +188,11 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
     for b in np.unique(skull.base):
         sel = skull.base[tris[:, 0]] == b
         if sel.any():
-            nb = vertex_normals(p, tris[sel])
+            nb = geometry.vertex_normals(p, tris[sel], degenerate="zero")
             vm = skull.base == b
             flip = np.sum(np.einsum("ij,ij->i", nb[vm], p[vm] - p[vm].mean(0))) < 0
             normals[vm] = -nb[vm] if flip else nb[vm]
-            t = tris[sel]
-            fn = np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]])
+            fn = geometry.triangle_cross(p, tris[sel])
             fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
             face_n[sel] = -fn if flip else fn
     rng = np.random.default_rng(seed)
@@ -215,13 +208,13 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
     from scipy.spatial import cKDTree
 
     cent_tree = {i: cKDTree(p[tris[seg_tris[i]]].mean(1)) for i in present if len(seg_tris[i])}
+    locator = {i: geometry.TriangleLocator(p, tris[seg_tris[i]]) for i in present
+               if len(seg_tris[i])}
 
     def surface(z, j):
         """Closest point on segment j's triangles: distance and signed offset (- inside)."""
-        tj = seg_tris[j]
-        t, bary, dist = _closest_on_mesh(p, tris[tj], z, k=8, tree=cent_tree[j])
-        q = np.einsum("qk,qkj->qj", bary, p[tris[tj][t]])
-        return dist, np.einsum("ij,ij->i", z - q, face_n[tj][t])
+        q, t, _, dist = locator[j].closest(z)
+        return dist, np.einsum("ij,ij->i", z - q, face_n[seg_tris[j]][t])
 
     def inside(z, j, z_before):
         # cheap test (closest triangle seen from its inner side), confirmed by the
@@ -242,9 +235,9 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
             ci = keep
         if len(ci):
             bt = base_tris[int(skull.base[idx_of[j][0]])]
-            w = winding_number(p, bt, z[ci])
+            w = geometry.winding_number(p, bt, z[ci])
             if z_before is not None:
-                w = w - winding_number(p, bt, z_before[ci])
+                w = w - geometry.winding_number(p, bt, z_before[ci])
             cand[ci[np.abs(w) < 0.5]] = False
         return cand, dist
 
@@ -278,29 +271,6 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
             if after.any():
                 out.append({"segment": skull.names[i], "other": skull.names[j],
                             "points": int(after.sum()), "depth_mm": float(depth[after].max())})
-    return out
-
-
-def winding_number(points, triangles, queries, *, chunk: int = 4_000_000) -> np.ndarray:
-    """Generalised winding number of a triangle mesh at query points (Q,).
-
-    Sum of the signed solid angles of the triangles seen from each query over
-    4 pi (Van Oosterom and Strackee's formula, as in Jacobson et al. 2013):
-    +-1 inside a closed surface, 0 outside, fractional near holes.
-    """
-    p = np.asarray(points, float)
-    t = np.asarray(triangles, np.int64)
-    q = np.asarray(queries, float).reshape(-1, 3)
-    out = np.zeros(len(q))
-    step = max(1, chunk // max(len(t), 1))
-    for s0 in range(0, len(q), step):
-        qq = q[s0:s0 + step, None, :]
-        a, b, c = p[t[:, 0]] - qq, p[t[:, 1]] - qq, p[t[:, 2]] - qq
-        la, lb, lc = (np.linalg.norm(x, axis=-1) for x in (a, b, c))
-        num = np.einsum("qtk,qtk->qt", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("qtk,qtk->qt", a, b) * lc
-               + np.einsum("qtk,qtk->qt", b, c) * la + np.einsum("qtk,qtk->qt", c, a) * lb)
-        out[s0:s0 + step] = 2.0 * np.arctan2(num, den).sum(1) / (4.0 * np.pi)
     return out
 
 
@@ -365,75 +335,6 @@ def move_muscles(muscles: Mapping[str, Any], skull: SkullSegments,
         moved[name] = dataclasses.replace(m, **changes) if changes else m
         table.append(row)
     return moved, table
-
-
-def _closest_on_mesh(points: np.ndarray, tris: np.ndarray, queries: np.ndarray, k: int = 24,
-                     tree=None):
-    """Closest point on a triangle mesh: (Q,) triangle, (Q, 3) barycentric, (Q,) distance.
-
-    Exact over the ``k`` triangles with the nearest centroids (``tree``: a
-    cKDTree of the centroids, built when not given).
-    """
-    from scipy.spatial import cKDTree
-
-    if tree is None:
-        tree = cKDTree(points[tris].mean(1))
-    k = min(k, len(tris))
-    _, cand = tree.query(queries, k=k)
-    cand = np.asarray(cand).reshape(len(queries), k)
-    best_t = np.zeros(len(queries), np.int64)
-    best_b = np.zeros((len(queries), 3))
-    best_d = np.full(len(queries), np.inf)
-    for j in range(k):
-        t = cand[:, j]
-        a, b, c = points[tris[t, 0]], points[tris[t, 1]], points[tris[t, 2]]
-        bary = _closest_bary(queries, a, b, c)
-        q = bary[:, :1] * a + bary[:, 1:2] * b + bary[:, 2:] * c
-        d = np.linalg.norm(q - queries, axis=1)
-        better = d < best_d
-        best_t[better], best_b[better], best_d[better] = t[better], bary[better], d[better]
-    return best_t, best_b, best_d
-
-
-def _closest_bary(p, a, b, c):
-    """Barycentric coordinates of the closest point of triangles (a, b, c) to p (vectorised).
-
-    Projection onto the plane, then clamping to the nearest edge when outside
-    (Ericson, Real-Time Collision Detection, 5.1.5, by edge clamping).
-    """
-    ab, ac, ap = b - a, c - a, p - a
-    d00 = np.einsum("ij,ij->i", ab, ab)
-    d01 = np.einsum("ij,ij->i", ab, ac)
-    d11 = np.einsum("ij,ij->i", ac, ac)
-    d20 = np.einsum("ij,ij->i", ap, ab)
-    d21 = np.einsum("ij,ij->i", ap, ac)
-    den = d00 * d11 - d01 * d01
-    den = np.where(np.abs(den) < 1e-30, 1e-30, den)
-    v = (d11 * d20 - d01 * d21) / den
-    w = (d00 * d21 - d01 * d20) / den
-    u = 1 - v - w
-    bary = np.stack([u, v, w], 1)
-    outside = (bary < 0).any(1)
-    if outside.any():
-        best = np.full(outside.sum(), np.inf)
-        bb = np.zeros((outside.sum(), 3))
-        po = p[outside]
-        verts = (a[outside], b[outside], c[outside])
-        for i0, i1 in ((0, 1), (1, 2), (2, 0)):
-            e0, e1 = verts[i0], verts[i1]
-            e = e1 - e0
-            t = np.clip(np.einsum("ij,ij->i", po - e0, e) / np.maximum(
-                np.einsum("ij,ij->i", e, e), 1e-30), 0, 1)
-            q = e0 + t[:, None] * e
-            d = np.linalg.norm(q - po, axis=1)
-            better = d < best
-            row = np.zeros((len(po), 3))
-            row[:, i0] = 1 - t
-            row[:, i1] = t
-            bb[better] = row[better]
-            best[better] = d[better]
-        bary[outside] = bb
-    return bary
 
 
 @dataclass
@@ -625,7 +526,7 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
     names = list(face.landmarks)
     if names:
         q = np.array([face.landmarks[n] for n in names])
-        tri, bary, dist = _closest_on_mesh(x0, face.triangles, q)
+        _, tri, bary, dist = geometry.TriangleLocator(x0, face.triangles).closest(q)
         uv = np.einsum("qk,qkj->qj", bary, face.uv[face.triangles[tri]])
         a_l = np.asarray(solver.evaluate(coeffs, uv)).reshape(-1, 3)
         post = t_ref.apply(q + a_l)

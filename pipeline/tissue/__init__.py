@@ -53,7 +53,6 @@ from ._model import (
     build_tissue_model,
 )
 from ._output import face_with_maps, springs_polydata, stiffness_image, summary, write_stiffness_png
-from ._raycast import TriangleLocator
 from ._run import describe_result, find_model_files, run_tissue
 from ._stiffness import (
     fill_air,
@@ -65,7 +64,7 @@ from ._stiffness import (
     series_stiffness,
     template_run_lengths,
 )
-from ._surface import as_surface, vertex_areas, vertex_normals
+from ._surface import as_surface
 from ._table import (
     DEFAULT_LABELS,
     DEFAULT_MODULI_KPA,
@@ -79,13 +78,13 @@ from ._table import (
 __all__ = [
     "DEFAULT_LABELS", "DEFAULT_MODULI_KPA", "DEFAULT_TEMPLATE_THICKNESS_MM", "FLAG_AIR",
     "FLAG_REPAIRED", "FLAG_RIGID", "FLAG_TEMPLATE", "MAIN", "MAP_NAMES", "MAP_RANGES",
-    "REQUIRED_CLASSES", "STRUT", "TissueModel", "TissueTable", "TriangleLocator",
+    "REQUIRED_CLASSES", "STRUT", "TissueModel", "TissueTable",
     "UVCanvas", "as_surface", "build_tissue_model", "default_maps", "default_tissue_table",
     "describe_result",
     "face_with_maps", "fill_air", "fill_air_fractions", "find_model_files", "fraction_lengths",
     "image_from_element_values", "image_from_vertex_values", "load_tissue_table", "locate_pixels",
     "map_values_at", "maps_from_vtp", "pixel_to_uv", "read_map_image", "run_lengths", "run_tissue",
     "sample_classes", "sample_fractions", "series_stiffness", "skin_tensors", "springs_polydata",
-    "stiffness_image", "summary", "template_run_lengths", "uv_to_pixel", "vertex_areas",
-    "vertex_normals", "write_colour_png", "write_map_png", "write_stiffness_png",
+    "stiffness_image", "summary", "template_run_lengths", "uv_to_pixel",
+    "write_colour_png", "write_map_png", "write_stiffness_png",
 ]

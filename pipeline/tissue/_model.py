@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GeometryError, InputError
+from ..geometry import TriangleLocator, vertex_areas, vertex_normals
 from ..io import Volume
 from ..model import SoftTissue, Surface
 from ._maps import (
@@ -56,7 +57,6 @@ from ._maps import (
     maps_from_vtp,
     read_map_image,
 )
-from ._raycast import TriangleLocator, _reference_intersect
 from ._stiffness import (
     AIR,
     BONE,
@@ -67,7 +67,7 @@ from ._stiffness import (
     series_stiffness,
     template_run_lengths,
 )
-from ._surface import as_surface, vertex_areas, vertex_neighbours, vertex_normals
+from ._surface import as_surface, vertex_neighbours
 from ._table import TissueTable, default_tissue_table, load_tissue_table
 
 __all__ = ["TissueModel", "build_tissue_model", "MAIN", "STRUT", "FLAG_AIR", "FLAG_REPAIRED",
@@ -235,7 +235,7 @@ def _check_labels(labels: Volume, ct: Volume | None, face_points: np.ndarray,
 
 
 def _outward_normals(face: Surface, skull_centroid: np.ndarray) -> np.ndarray:
-    n = vertex_normals(face.points, face.triangles)
+    n = vertex_normals(face.points, face.triangles, rel_tol=1e-12)
     # The winding should give outward normals (acquisition: CCW in (u, v));
     # trust the majority of nodes against the skull's centroid either way.
     towards = np.einsum("ij,ij->i", n, skull_centroid[None, :] - face.points)
@@ -289,7 +289,7 @@ def _project(points, inward, loc: TriangleLocator, axis_xy, max_depth, cos_graze
                 try_rays(sel[ok], d[ok], 1)
     sel = np.flatnonzero(method < 0)
     if len(sel):
-        cp, ct, cd = loc.closest(points[sel])
+        cp, ct, _, cd = loc.closest(points[sel])
         behind = np.einsum("ij,ij->i", cp - points[sel], inward[sel]) >= -1e-6
         good = (cd <= max_depth) & behind
         idx = sel[good]
@@ -406,14 +406,15 @@ def _crosses_face(face_loc: TriangleLocator, starts: np.ndarray, ends: np.ndarra
 
 def _reference_crosses_face(face_loc: TriangleLocator, starts: np.ndarray, ends: np.ndarray
                             ) -> np.ndarray:
-    """:func:`_crosses_face` by the previous search (:func:`._raycast._reference_intersect`)."""
+    """:func:`_crosses_face` by the previous search
+    (:meth:`pipeline.geometry.TriangleLocator.reference_intersect`)."""
     d = ends - starts
     length = np.linalg.norm(d, axis=1)
     out = np.zeros(len(length), bool)
     ok = length > 1e-3
     if ok.any():
         u = d[ok] / length[ok, None]
-        t2, _ = _reference_intersect(face_loc, starts[ok] + 1e-3 * u, u, length[ok])
+        t2, _ = face_loc.reference_intersect(starts[ok] + 1e-3 * u, u, length[ok])
         hit = np.isfinite(t2) & (t2 < length[ok] - 2e-3)
         out[np.flatnonzero(ok)[hit]] = True
     return out
@@ -436,7 +437,7 @@ def _cone_directions(inward: np.ndarray, tilts_deg=(20.0, 40.0, 60.0), n_azimuth
 def _repair(p, inward, loc, chk: _SpringCheck):
     """Re-aim flagged main springs: the nearest skull point, else the shortest of a cone of
     rays about the inward normal (tilts 20, 40, 60 degrees) that stays in the head."""
-    cp, ct, cd = loc.closest(p)
+    cp, ct, _, cd = loc.closest(p)
     comp, air, bad = chk.check(p, cp, inward)
     ok = ~bad
     todo = np.flatnonzero(~ok)

@@ -14,12 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import geometry
 from ..errors import InputError
 from ..model import Surface
 
-__all__ = ["as_surface", "vertex_normals", "vertex_areas", "vertex_neighbours",
-           "boundary_vertices"]
+__all__ = ["as_surface", "vertex_neighbours", "boundary_vertices"]
 
 
 def as_surface(obj: Any, name: str) -> Surface:
@@ -50,20 +48,6 @@ def as_surface(obj: Any, name: str) -> Surface:
     if surf.n_triangles == 0:
         raise InputError(f"{name}: needs triangles of shape (T, 3), got none")
     return surf
-
-
-def vertex_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """(N, 3) unit vertex normals, area weighted (:func:`pipeline.geometry.vertex_normals`).
-
-    Raises
-    ------
-    GeometryError
-        A vertex whose adjacent triangles are all degenerate (zero normal).
-    """
-    return geometry.vertex_normals(points, tris, degenerate="raise", rel_tol=1e-12)
-
-
-vertex_areas = geometry.vertex_areas
 
 
 def vertex_neighbours(n: int, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

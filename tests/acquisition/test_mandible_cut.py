@@ -21,8 +21,9 @@ from pipeline.acquisition import (
     skull_surface,
 )
 from pipeline.errors import FormatError, GeometryError, InputError, VolumeReadError
+from pipeline.geometry import Cut, HalfSpace
 from pipeline.io import Volume
-from pipeline.surgery import Cut, HalfSpace, cut_skull, load_plan
+from pipeline.surgery import cut_skull, load_plan
 from pipeline.surgery._segments import cuts_from_specs
 
 # the jaw region tests/surgery/test_headsq.py cuts by hand in the surgery plan: below the
