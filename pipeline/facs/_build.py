@@ -15,7 +15,7 @@ import numpy as np
 
 from .._progress import Progress, report
 from ..errors import InputError
-from ..geometry import RigidTransform
+from ..model import MANDIBLE, JawHinge
 from ._actions import EMOTIONS, FACS, load_facs
 from ._library import AULibrary
 
@@ -32,34 +32,26 @@ class JawModel:
         Bone end of every spring of the FEM system, mm.
     on_mandible : (S,) bool ndarray
         Springs anchored on the mandible (they move with it).
-    axis_point, axis_dir : (3,) ndarray
-        The condylar hinge axis (a point, a direction pointing to the patient's left).
+    hinge : pipeline.model.JawHinge
+        The condylar axis they turn about.
     """
 
     anchors: np.ndarray
     on_mandible: np.ndarray
-    axis_point: np.ndarray
-    axis_dir: np.ndarray
+    hinge: JawHinge
 
     @classmethod
-    def from_tissue(cls, tissue_model, axis_point, axis_dir, *, mandible_segment: int = 1
+    def from_tissue(cls, tissue, hinge: JawHinge, *, mandible_segment: int = MANDIBLE
                     ) -> JawModel:
-        """From a :class:`pipeline.tissue.TissueModel` (its ``anchor`` and ``segment``)."""
-        return cls(np.asarray(tissue_model.anchor, float),
-                   np.asarray(tissue_model.segment) == mandible_segment,
-                   np.asarray(axis_point, float), np.asarray(axis_dir, float))
+        """From a :class:`pipeline.model.SoftTissue` (its ``anchor`` and ``segment``)."""
+        return cls(np.asarray(tissue.anchor, float),
+                   np.asarray(tissue.segment) == mandible_segment, hinge)
 
     def anchor_displacements(self, angle_deg: float) -> np.ndarray:
-        """(S, 3) displacements of the anchors, mm, for a jaw opening of ``angle_deg``.
-
-        The mandible's anchors rotate about the hinge axis by the right-hand rule
-        about ``axis_dir`` (positive about the +x-pointing axis opens the mouth: the
-        chin moves down and back in LPS); the others stay.
-        """
-        tr = RigidTransform.about_line(self.axis_point, self.axis_dir, angle_deg)
-        d = tr.displacement(self.anchors)
-        d[~np.asarray(self.on_mandible, bool)] = 0.0
-        return d
+        """(S, 3) displacements of the anchors, mm, for a jaw opening of ``angle_deg``
+        (positive opens the mouth: the chin moves down and back); the anchors off the
+        mandible stay."""
+        return self.hinge.displacements(self.anchors, angle_deg, self.on_mandible)
 
 
 def unit_forces(units: dict, muscles: dict, surface, *, fibres: dict | None = None,

@@ -25,7 +25,7 @@ import numpy as np
 from .._progress import Progress, report, scaled
 from ..errors import InputError
 from ..io import write_text_atomic
-from ..model import FILES, MANDIBLE, FaceSolver, HeadModel, Surface, read_model, write_model
+from ..model import FILES, FaceSolver, HeadModel, JawHinge, Surface, read_model, write_model
 from ..muscles import (
     BoneSurfaces,
     check_attachments,
@@ -174,10 +174,8 @@ def run_au_library(model_dir: str | os.PathLike, *,
     solver = FaceSolver(model.face, model.tissue)
     jaw = None
     if model.condylar_axis is not None and model.has_mandible:
-        t = model.tissue
-        left = np.asarray(model.condylar_axis["left"], float)
-        right = np.asarray(model.condylar_axis["right"], float)
-        jaw = JawModel(np.asarray(t.anchor, float), t.segment == MANDIBLE, left, left - right)
+        jaw = JawModel.from_tissue(model.tissue, JawHinge.from_axis(
+            model.condylar_axis, model.condylar_axis_source or "the model"))
     table = load_facs(*facs_files) if tuple(facs_files) else None
     lib, placed, fields = au_library_for(solver, model.face, bones, landmarks=lms, facs=table,
                                          jaw=jaw, level=level, muscles=placed, nodal=nodal,

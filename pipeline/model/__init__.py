@@ -9,7 +9,8 @@
   folder's layout (:data:`FILES`);
 - :class:`FaceSolver`: the face's FEM, assembled and factorised once, used by
   the AU library and by surgery;
-- :func:`detect_condyles`: the jaw's hinge from the mandible mesh.
+- :class:`JawHinge`: the jaw's hinge (the condylar axis) and the rotation about it;
+  :func:`detect_condyles` finds it on the mandible mesh.
 """
 
 from ._folder import (
@@ -21,11 +22,13 @@ from ._folder import (
     write_model,
 )
 from ._head import MANDIBLE, SKULL, HeadModel
-from ._jaw import check_condylar_axis, detect_condyles
+from ._jaw import JawHinge, check_condylar_axis, detect_condyles
 from ._solver import FaceSolver
 from ._surface import Surface, landmarks_from_field
 from ._tissue import SoftTissue
 
-__all__ = ["FILES", "FaceSolver", "HeadModel", "MANDIBLE", "SKULL", "SoftTissue", "Surface",
-           "check_condylar_axis", "detect_condyles", "find_condylar_axis", "landmarks_from_field",
-           "model_files", "model_from_polydata", "read_model", "write_model"]
+__all__ = [
+    "FILES", "FaceSolver", "HeadModel", "JawHinge", "MANDIBLE", "SKULL", "SoftTissue", "Surface",
+    "check_condylar_axis", "detect_condyles", "find_condylar_axis", "landmarks_from_field",
+    "model_files", "model_from_polydata", "read_model", "write_model",
+]

@@ -1,16 +1,66 @@
-"""The jaw's hinge: the condylar axis of a head model."""
+"""The jaw's hinge: the condylar axis of a head model, and the rotation about it."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..errors import InputError
+from ..geometry import RigidTransform
 from ._head import MANDIBLE
 
-__all__ = ["detect_condyles", "check_condylar_axis"]
+__all__ = ["JawHinge", "detect_condyles", "check_condylar_axis"]
+
+
+@dataclass(frozen=True)
+class JawHinge:
+    """The jaw's hinge (seed paper sec. 6): the line through both condyles.
+
+    The axis runs from the right to the left condyle (+x in LPS), so by the
+    right-hand rule a positive angle opens the mouth: the chin moves down and
+    back. Surgery's hinge moves and the jaw part of AUs 25-27 both turn about it.
+
+    Attributes
+    ----------
+    right, left : (3,) ndarray
+        The condyle centres, LPS mm.
+    """
+
+    right: np.ndarray
+    left: np.ndarray
+
+    def __post_init__(self) -> None:
+        r, lf = np.asarray(self.right, float).reshape(3), np.asarray(self.left, float).reshape(3)
+        if not (np.isfinite(r).all() and np.isfinite(lf).all()) or np.allclose(r, lf):
+            raise InputError("the jaw's hinge needs two distinct, finite condyle points")
+        object.__setattr__(self, "right", r)
+        object.__setattr__(self, "left", lf)
+
+    @classmethod
+    def from_axis(cls, axis: Mapping[str, Any], source: str = "the model") -> JawHinge:
+        """From ``{"left": [x, y, z], "right": [x, y, z]}``."""
+        a = check_condylar_axis(axis, source)
+        return cls(right=np.asarray(a["right"], float), left=np.asarray(a["left"], float))
+
+    def transform(self, angle_deg: float) -> RigidTransform:
+        """The rigid motion of the mandible opened by ``angle_deg`` degrees."""
+        return RigidTransform.about_axis(self.right, self.left, float(angle_deg))
+
+    def displacements(self, points, angle_deg: float, moving=None) -> np.ndarray:
+        """(P, 3) displacement T(x) - x of ``points`` turned about the hinge, mm; zero where
+        ``moving`` (a (P,) bool mask, default all) is False."""
+        p = np.asarray(points, float)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise InputError(f"points must have shape (P, 3), got {p.shape}")
+        d = np.zeros_like(p)
+        m = np.ones(len(p), bool) if moving is None else np.asarray(moving, bool).reshape(-1)
+        if m.shape != (len(p),):
+            raise InputError(f"moving must have shape ({len(p)},), got {m.shape}")
+        d[m] = self.transform(angle_deg).displacement(p[m])
+        return d
 
 
 def detect_condyles(skull_points, base, *, top_mm: float = 6.0) -> dict[str, list[float]]:

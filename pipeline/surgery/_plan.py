@@ -55,6 +55,7 @@ import numpy as np
 
 from ..errors import FormatError, InputError, ReadError
 from ..geometry import RigidTransform
+from ..model import JawHinge
 from ._segments import (
     SkullSegments,
     cut_skull,
@@ -333,8 +334,7 @@ def hinge_transform(condylar_axis: Mapping[str, Any], angle_deg: float) -> Rigid
     The axis runs right -> left condyle (+x in LPS), so by the right-hand rule
     a positive angle moves the chin down and back.
     """
-    return RigidTransform.about_axis(np.asarray(condylar_axis["right"], float),
-                                     np.asarray(condylar_axis["left"], float), angle_deg)
+    return JawHinge.from_axis(condylar_axis, "the plan").transform(angle_deg)
 
 
 def _move_transform(move: Move, skull: SkullSegments, refs, condylar_axis, warnings) -> tuple:

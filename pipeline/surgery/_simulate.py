@@ -58,7 +58,7 @@ import numpy as np
 from .. import geometry
 from ..errors import GeometryError, InputError
 from ..geometry import RigidTransform
-from ..model import FaceSolver, SoftTissue, Surface
+from ..model import FaceSolver, JawHinge, SoftTissue, Surface
 from ._plan import LIMITS, RealisedPlan, SurgeryPlan, hinge_transform, realise_plan
 from ._segments import BASE_SEGMENTS, SkullSegments
 
@@ -155,11 +155,8 @@ def jaw_rotation_anchor_displacements(anchors, segment_ids, axis_point_a, axis_p
     seg = np.asarray(segment_ids).reshape(-1)
     if seg.shape != (len(a),):
         raise InputError(f"segment_ids must have shape ({len(a)},), got {np.shape(segment_ids)}")
-    tr = RigidTransform.about_axis(axis_point_a, axis_point_b, float(angle_deg))
-    d = np.zeros_like(a)
-    m = np.isin(seg, np.asarray(list(jaw_segments)))
-    d[m] = tr.displacement(a[m])
-    return d
+    hinge = JawHinge(right=np.asarray(axis_point_a, float), left=np.asarray(axis_point_b, float))
+    return hinge.displacements(a, angle_deg, np.isin(seg, np.asarray(list(jaw_segments))))
 
 
 def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *,

@@ -16,7 +16,7 @@ def phantom_fem():
     from pipeline import facs as F
     from pipeline import fem
     from pipeline import muscles as M
-    from pipeline.model import FaceSolver, SoftTissue, Surface
+    from pipeline.model import FaceSolver, JawHinge, SoftTissue, Surface
     from sample_volumes import _truth as T
 
     fp, ft, uv, bp, bt, seg, model = phantom_surfaces()
@@ -37,7 +37,7 @@ def phantom_fem():
     _, d_s, _, _ = bones.surfaces["skull"].closest(anchors)
     on_mandible = (d_m < d_s) & (fp[:, 2] < -58.0)
     cond = T.condylar_axis(model)
-    jaw = F.JawModel(anchors, on_mandible, np.array(cond["left"]), np.array(cond["direction"]))
+    jaw = F.JawModel(anchors, on_mandible, JawHinge.from_axis(cond))
     return {"face": face, "bones": bones, "landmarks": landmarks, "muscles": placed,
             "basis": basis, "system": system, "solver": solver, "face_solver": face_solver,
             "jaw": jaw, "model": model}

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from pipeline.errors import InputError
+from pipeline.geometry import Cut, HalfSpace
 from pipeline.io import Volume
 from pipeline.surgery import (
-    Cut,
-    HalfSpace,
     cut_skull,
     preset_cuts,
     reference_points,
