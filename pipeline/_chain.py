@@ -24,36 +24,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ._progress import Progress, report, scaled
-from .errors import InputError
-
-
-def read_condylar_axis(path: str | os.PathLike) -> dict[str, list[float]]:
-    """A condylar axis from JSON: ``{"left": [x,y,z], "right": [x,y,z]}``, or a file with
-    such an entry under ``"condylar_axis"`` (e.g. the phantom's ``truth.json``)."""
-    from .errors import FormatError, ReadError
-
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except OSError as exc:
-        raise ReadError(f"cannot read condylar axis {path}: {exc.strerror}") from exc
-    except json.JSONDecodeError as exc:
-        raise FormatError(f"{path}: not JSON ({exc.msg}, line {exc.lineno})") from exc
-    if isinstance(doc, Mapping) and isinstance(doc.get("condylar_axis"), Mapping):
-        doc = doc["condylar_axis"]
-    try:
-        axis = {k: [float(v) for v in doc[k]] for k in ("left", "right")}
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"{path}: a condylar axis needs 'left' and 'right' points [x, y, z]"
-                         ) from exc
-    if any(len(p) != 3 or not np.isfinite(p).all() for p in axis.values()):
-        raise InputError(f"{path}: condylar axis points must be three finite numbers each")
-    if np.linalg.norm(np.subtract(axis["left"], axis["right"])) < 20.0:
-        raise InputError(f"{path}: the condyles are less than 20 mm apart; check the points")
-    return axis
+from .model import read_condylar_axis
 
 
 def run_pipeline(

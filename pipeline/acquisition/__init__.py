@@ -58,15 +58,17 @@ from ._registration import (
 from ._run import (
     AcquisitionResult,
     acquire,
-    edges_command,
     proposed_mandible_cut,
-    rangescan_command,
-    register_command,
     run_acquisition,
-    segment_command,
-    skull_command,
     write_range_image,
 )
+
+# the command line's single-stage commands (``facefem edges`` ...): importable, not in __all__
+from ._run import edges_command as edges_command
+from ._run import rangescan_command as rangescan_command
+from ._run import register_command as register_command
+from ._run import segment_command as segment_command
+from ._run import skull_command as skull_command
 from ._segmentation import CLASS_LABELS, SegmentationParameters, SegmentationResult, segment_tissues
 from ._skull import (
     SkullTemplate,
@@ -87,21 +89,16 @@ from ._stages import (
 )
 
 __all__ = [
-    "mandible_cut_from_spec", "read_mandible_cut", "proposed_mandible_cut",
-    "body_box", "check_head", "head_extent", "reconstructed_region", "remove_straps",
-    "AcquisitionResult", "CLASS_LABELS", "EdgeParameters", "FaceGrid", "LANDMARK_NAMES",
-    "MIRefinement",
-    "RangeImage", "RangeScanParameters", "RangeScanResult", "RegistrationResult",
-    "SegmentationParameters", "SegmentationResult", "SkullTemplate",
-    "acquire", "adaptive_reduction", "canny_edges", "cast_rays", "check_point_geometry",
-    "check_uv_triangulation", "detect_edges", "detect_landmarks", "edges_command",
-    "face_grid", "face_surface", "find_axis", "find_face_direction", "fit_affine",
-    "fit_similarity", "fit_template_skull", "grid_mesh", "head_mask", "normalised_intensity",
-    "phantom_template", "range_scan", "rangescan_command",
-    "read_point_pairs", "read_points", "reduce_face", "refine_mutual_information",
-    "register_command", "register_cryo",
-    "register_points", "regular_reduction", "repair_range", "resample_onto",
-    "run_acquisition", "segment_command", "segment_tissues", "skull_command",
-    "skull_surface", "surface_deviation", "to_lps_grid", "triangle_quality",
-    "write_range_image",
+    "mandible_cut_from_spec", "read_mandible_cut", "proposed_mandible_cut", "body_box",
+    "check_head", "head_extent", "reconstructed_region", "remove_straps", "AcquisitionResult",
+    "CLASS_LABELS", "EdgeParameters", "FaceGrid", "LANDMARK_NAMES", "MIRefinement", "RangeImage",
+    "RangeScanParameters", "RangeScanResult", "RegistrationResult", "SegmentationParameters",
+    "SegmentationResult", "SkullTemplate", "acquire", "adaptive_reduction", "canny_edges",
+    "cast_rays", "check_point_geometry", "check_uv_triangulation", "detect_edges",
+    "detect_landmarks", "face_grid", "face_surface", "find_axis", "find_face_direction",
+    "fit_affine", "fit_similarity", "fit_template_skull", "grid_mesh", "head_mask",
+    "normalised_intensity", "phantom_template", "range_scan", "read_point_pairs", "read_points",
+    "reduce_face", "refine_mutual_information", "register_cryo", "register_points",
+    "regular_reduction", "repair_range", "resample_onto", "run_acquisition", "segment_tissues",
+    "skull_surface", "surface_deviation", "to_lps_grid", "triangle_quality", "write_range_image",
 ]

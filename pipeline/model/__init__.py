@@ -22,7 +22,7 @@ from ._folder import (
     write_model,
 )
 from ._head import MANDIBLE, SKULL, HeadModel
-from ._jaw import JawHinge, check_condylar_axis, detect_condyles
+from ._jaw import JawHinge, check_condylar_axis, detect_condyles, read_condylar_axis
 from ._solver import FaceSolver
 from ._surface import Surface, landmarks_from_field
 from ._tissue import SoftTissue
@@ -30,5 +30,5 @@ from ._tissue import SoftTissue
 __all__ = [
     "FILES", "FaceSolver", "HeadModel", "JawHinge", "MANDIBLE", "SKULL", "SoftTissue", "Surface",
     "check_condylar_axis", "detect_condyles", "find_condylar_axis", "landmarks_from_field",
-    "model_files", "model_from_polydata", "read_model", "write_model",
+    "model_files", "model_from_polydata", "read_condylar_axis", "read_model", "write_model",
 ]

@@ -10,9 +10,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import RigidTransform
+from ..io import read_document
 from ._head import MANDIBLE
 
-__all__ = ["JawHinge", "detect_condyles", "check_condylar_axis"]
+__all__ = ["JawHinge", "detect_condyles", "check_condylar_axis", "read_condylar_axis"]
 
 
 @dataclass(frozen=True)
@@ -104,3 +105,26 @@ def check_condylar_axis(axis: Any, source: str) -> dict[str, list[float]]:
         raise InputError(f"condylar axis from {source}: 'left' and 'right' must be "
                          "three numbers each")
     return out
+
+
+def read_condylar_axis(path) -> dict[str, list[float]]:
+    """A condylar axis from a JSON file: ``{"left": [x,y,z], "right": [x,y,z]}``, or a file
+    with such an entry under ``"condylar_axis"`` (e.g. the phantom's ``truth.json``).
+
+    Raises
+    ------
+    ReadError, FormatError
+        No such file, or not JSON.
+    InputError
+        No left/right points, points that are not three finite numbers, or condyles
+        less than 20 mm apart.
+    """
+    doc = read_document(path, suffixes=(".json",))
+    if isinstance(doc, Mapping) and isinstance(doc.get("condylar_axis"), Mapping):
+        doc = doc["condylar_axis"]
+    axis = check_condylar_axis(doc, str(path))
+    if not all(np.isfinite(p).all() for p in axis.values()):
+        raise InputError(f"condylar axis from {path}: points must be finite numbers")
+    if np.linalg.norm(np.subtract(axis["left"], axis["right"])) < 20.0:
+        raise InputError(f"{path}: the condyles are less than 20 mm apart; check the points")
+    return axis

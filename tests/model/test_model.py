@@ -191,3 +191,28 @@ def test_the_condylar_axis_is_found_in_the_documented_order(folder, tmp_path):
     (d / "condylar_axis.json").write_text(json.dumps({"left": [1, 2, 3]}))
     with pytest.raises(InputError, match="needs 'left' and 'right'"):
         read_model(d)
+
+
+def test_read_condylar_axis_takes_a_truth_file_and_refuses_what_is_no_axis(tmp_path):
+    from pipeline.errors import FormatError
+    from pipeline.model import read_condylar_axis
+
+    truth = tmp_path / "truth.json"
+    truth.write_text(json.dumps({"condylar_axis": {"left": [50, -3, -26],
+                                                   "right": [-50, -3, -26]}, "other": 1}))
+    assert read_condylar_axis(truth) == {"left": [50.0, -3.0, -26.0],
+                                         "right": [-50.0, -3.0, -26.0]}
+    close = tmp_path / "close.json"
+    close.write_text(json.dumps({"left": [5, 0, 0], "right": [-5, 0, 0]}))
+    with pytest.raises(InputError, match="less than 20 mm apart"):
+        read_condylar_axis(close)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{left: 1")
+    with pytest.raises(FormatError, match="not valid JSON"):
+        read_condylar_axis(bad)
+    with pytest.raises(ReadError, match="no such file"):
+        read_condylar_axis(tmp_path / "missing.json")
+    two = tmp_path / "two.json"
+    two.write_text(json.dumps({"left": [1, 2], "right": [3, 4, 5]}))
+    with pytest.raises(InputError, match="three numbers"):
+        read_condylar_axis(two)
