@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ._progress import Progress, report, scaled
-from .model import read_condylar_axis
+from .model import FILES, HeadModel, read_condylar_axis, write_model
 
 
 def run_pipeline(
@@ -98,7 +98,7 @@ def run_pipeline(
     timing["acquisition"] = time.perf_counter() - t0
     _check_placement_landmarks(acq.face.field_data.get("landmarks", {}), acq.warnings)
     if axis is not None:
-        write_text_atomic(out / "condylar_axis.json", json.dumps(axis, indent=1) + "\n")
+        write_model(HeadModel(face=acq.face, condylar_axis=axis), out, parts=("condylar_axis",))
 
     t = time.perf_counter()
     report(progress, 0.4, "tissue springs and maps")
@@ -117,13 +117,13 @@ def run_pipeline(
         try:
             from .pictures import render_expressions
 
-            render_expressions(lib, out / "emotions.png")
+            render_expressions(lib, out / FILES["emotions_png"])
         except Exception as exc:  # noqa: BLE001 - a missing GPU/EGL must not lose the model
             warnings.append(f"emotions.png not written: {exc}")
         timing["pictures"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t0
-    expressions = json.loads((out / "expressions.json").read_text()) if (
-        out / "expressions.json").is_file() else {}
+    expressions = json.loads((out / FILES["expressions"]).read_text()) if (
+        out / FILES["expressions"]).is_file() else {}
     summary = {
         "model_dir": str(out),
         "inputs": {"volume": str(volume_path), "cryo": _s(cryo_path),
@@ -137,7 +137,7 @@ def run_pipeline(
         "seconds": {k: round(v, 2) for k, v in timing.items()},
         "warnings": warnings,
     }
-    write_text_atomic(out / "run.json", json.dumps(summary, indent=2) + "\n")
+    write_text_atomic(out / FILES["run"], json.dumps(summary, indent=2) + "\n")
     report(progress, 1.0, "done")
     summary["expressions"] = expressions
     return summary

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import InputError, OutputError
 from ..io import Volume
-from ..model import Surface
+from ..model import FILES, Surface
 from ._edges import EdgeParameters
 from ._fiducials import read_point_pairs, read_points
 from ._orient import to_lps_grid
@@ -134,7 +134,7 @@ def write_range_image(scan: RangeScanResult, out_dir: Path, *, png: bool = True)
     img.GetPointData().SetActiveScalars("range_mm")
     set_field_json(img, "facefem_range_scan", scan.summary())
     files = {}
-    path = out_dir / "range.vti"
+    path = out_dir / FILES["range"]
     write_xml(vtkXMLImageDataWriter(), img, path)
     files["range.vti"] = str(path)
     if png:
@@ -148,7 +148,7 @@ def write_range_image(scan: RangeScanResult, out_dir: Path, *, png: bool = True)
         rgb = np.stack([grey, grey, grey], -1)
         rgb[g.status != 0] = rgb[g.status != 0] * 0.5 + np.array([0.5, 0, 0])
         im = Image.fromarray((rgb[::-1] * 255).astype(np.uint8))  # superior at the top
-        pth = out_dir / "range.png"
+        pth = out_dir / FILES["range_png"]
         with atomic_path(pth) as tmp:
             im.save(tmp, format="PNG")
         files["range.png"] = str(pth)
@@ -259,8 +259,8 @@ def run_acquisition(
                                                names=fiducial_names, channels=blue,
                                                refine=registration_refine)
         warns += [f"registration: {w}" for w in reg.warnings]
-        _json_dump(reg.to_json(), out / "registration.json")
-        files["registration.json"] = str(out / "registration.json")
+        _json_dump(reg.to_json(), out / FILES["registration"])
+        files["registration.json"] = str(out / FILES["registration"])
     timings["registration"] = time.perf_counter() - t0
 
     report(0.1, "segmenting tissues")
@@ -308,7 +308,7 @@ def run_acquisition(
     if (skull.field_data.get("skull", {}).get("mandible_from") == "none"
             and "stomion" in full.field_data["landmarks"]):
         prop = proposed_mandible_cut(full.field_data["landmarks"], scan.grid.theta_face)
-        path = out / "mandible_cut_proposed.json"
+        path = out / FILES["mandible_cut_proposed"]
         _guard_inputs(path, inputs or [])
         _json_dump(prop, path)
         files[path.name] = str(path)
@@ -347,10 +347,10 @@ def run_acquisition(
         "surface_source": "cryosection (blue channel, registered)" if cryo is not None else "CT",
     }
     face.field_data["acquisition"] = params_json
-    face.write(out / "face.vtp")
-    full.write(out / "face_full.vtp")
-    skull.write(out / "skull.vtp")
-    write_volume(seg.labels, out / "labels.vti")
+    face.write(out / FILES["face"])
+    full.write(out / FILES["face_full"])
+    skull.write(out / FILES["skull"])
+    write_volume(seg.labels, out / FILES["labels"])
     for n in ("face.vtp", "face_full.vtp", "skull.vtp", "labels.vti"):
         files[n] = str(out / n)
     files.update(write_range_image(scan, out))
@@ -358,8 +358,8 @@ def run_acquisition(
     if picture:
         t = time.perf_counter()
         try:
-            picture(face, skull, out / "face_skull.png")
-            files["face_skull.png"] = str(out / "face_skull.png")
+            picture(face, skull, out / FILES["face_skull_png"])
+            files["face_skull.png"] = str(out / FILES["face_skull_png"])
         except Exception as exc:  # noqa: BLE001 - a missing OpenGL must not lose the model
             warns.append(f"picture: face_skull.png not rendered ({type(exc).__name__}: {exc})")
         timings["picture"] = time.perf_counter() - t
@@ -379,8 +379,8 @@ def run_acquisition(
         "volume_regularized": volume.metadata.get("regularized"),
         "files": sorted(files) + ["acquisition.json"],
     }
-    _json_dump(summary, out / "acquisition.json")
-    files["acquisition.json"] = str(out / "acquisition.json")
+    _json_dump(summary, out / FILES["acquisition"])
+    files["acquisition.json"] = str(out / FILES["acquisition"])
     report(1.0, "done")
     return AcquisitionResult(face, full, skull, seg, scan, reg, quality, timings, warns, files)
 
@@ -513,7 +513,7 @@ def register_command(
     ct, cryo = to_lps_grid(_read(ct_path, regularize=regularize_slices)), _read(cryo_path)
     (f, m), names = _fiducials(fiducials_path)
     reg, res, _ = register_cryo(ct, cryo, f, m, kind=kind, names=names, refine=refine)
-    _json_dump(reg.to_json(), out / "registration.json")
+    _json_dump(reg.to_json(), out / FILES["registration"])
     write_volume(res, out / "cryo_on_ct.vti")
     return reg
 
@@ -559,10 +559,10 @@ def rangescan_command(
     full = face_surface(scan, landmarks=lms, warn=scan.warnings,
                         ct=vol if vol.n_channels == 1 else None)
     write_range_image(scan, out)
-    full.write(out / "face_full.vtp")
+    full.write(out / FILES["face_full"])
     if target_vertices is not None:
         face, _ = reduce_face(scan, full, int(target_vertices), warn=scan.warnings)
-        face.write(out / "face.vtp")
+        face.write(out / FILES["face"])
         return scan, face
     return scan, full
 
@@ -589,7 +589,7 @@ def skull_command(
     """
     ins = [volume_path, labels_path, face_path, mandible_cut_path]
     out = _check_out_dir(out_dir, ins)
-    _guard_inputs(out / "skull.vtp", ins)
+    _guard_inputs(out / FILES["skull"], ins)
     warn: list[str] = []
     if volume_path is not None:
         ct = _read(volume_path, regularize=regularize_slices)
@@ -616,7 +616,7 @@ def skull_command(
     else:
         raise InputError("skull needs a CT volume or --face face.vtp (for the template skull)")
     mesh.field_data.setdefault("skull", {})["warnings"] = warn
-    mesh.write(out / "skull.vtp")
+    mesh.write(out / FILES["skull"])
     return mesh
 
 
@@ -635,9 +635,9 @@ def segment_command(
     from ..io import write_volume
 
     out = _check_out_dir(out_dir, [volume_path])
-    _guard_inputs(out / "labels.vti", [volume_path])
+    _guard_inputs(out / FILES["labels"], [volume_path])
     seg = segment_tissues(_read(volume_path, regularize=regularize_slices), SegmentationParameters(
         air_max=air_max, fat_max=fat_max, soft_max=soft_max, method=method))
-    write_volume(seg.labels, out / "labels.vti")
+    write_volume(seg.labels, out / FILES["labels"])
     _json_dump(seg.to_json(), out / "segmentation.json")
     return seg

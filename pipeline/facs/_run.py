@@ -132,17 +132,17 @@ def write_au_outputs(model_dir: str | os.PathLike, lib: AULibrary, placed: Mappi
     paths = write_model(HeadModel(face=face, muscles=muscles_to_dict(placed)), d,
                         parts=("muscles",))
     report(progress, 0.0, "writing muscles_preview.vtp")
-    paths["muscles_preview"] = write_muscle_preview(d / "muscles_preview.vtp", placed, face,
+    paths["muscles_preview"] = write_muscle_preview(d / FILES["muscles_preview"], placed, face,
                                                     skull=bones, fields=fields)
     report(progress, 0.1, "writing au_library.fau")
     paths["au_library"] = lib.save(d / LIBRARY_FILE, nodal="float32")
     report(progress, 0.3, "writing au_library.vtp")
-    paths["au_library_vtp"] = lib.write_vtp(d / "au_library.vtp")
+    paths["au_library_vtp"] = lib.write_vtp(d / FILES["au_library_vtp"])
     report(progress, 0.6, "writing emotions")
-    paths["emotions"] = lib.write_emotions(d / "emotions")
+    paths["emotions"] = lib.write_emotions(d / FILES["emotions"])
     report(progress, 0.9, "writing expressions.json")
     paths["expressions"] = write_text_atomic(
-        d / "expressions.json", json.dumps(landmark_table(lib, lib.meta["landmarks"]), indent=1))
+        d / FILES["expressions"], json.dumps(landmark_table(lib, lib.meta["landmarks"]), indent=1))
     report(progress, 1.0, "AU library written")
     return paths
 

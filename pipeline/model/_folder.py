@@ -50,7 +50,8 @@ from ._tissue import SoftTissue
 __all__ = ["FILES", "read_model", "write_model", "find_condylar_axis", "model_files",
            "model_from_polydata"]
 
-#: File of each part of a model folder.
+#: File of each part of a model folder (the model's parts, then what the stages write
+#: beside them: summaries, pictures, the full-resolution face, the range image).
 FILES = {
     "face": "face.vtp",
     "skull": "skull.vtp",
@@ -59,18 +60,41 @@ FILES = {
     "condylar_axis": "condylar_axis.json",
     "truth": "truth.json",
     "au_library": "au_library.fau",
+    "labels": "labels.vti",
+    "range": "range.vti",
+    "range_png": "range.png",
+    "face_full": "face_full.vtp",
+    "maps": "maps",
+    "acquisition": "acquisition.json",
+    "registration": "registration.json",
+    "mandible_cut_proposed": "mandible_cut_proposed.json",
+    "tissue": "tissue.json",
+    "au_library_vtp": "au_library.vtp",
+    "muscles_preview": "muscles_preview.vtp",
+    "emotions": "emotions",
+    "expressions": "expressions.json",
+    "run": "run.json",
+    "face_skull_png": "face_skull.png",
+    "stiffness_png": "stiffness.png",
+    "emotions_png": "emotions.png",
 }
 #: The stage that writes each required part (named in the error when one is missing).
 _STAGE = {"face": "acquisition", "skull": "acquisition", "springs": "tissue"}
 _MUSCLE_FILES = ("muscles.json", "muscles.toml")
+#: Volumes a user may put in a model folder in any format the readers take.
+_VOLUME_SUFFIXES = (".vti", ".nrrd", ".nhdr", ".nii.gz", ".nii", ".mha", ".mhd")
 
 
 def model_files(folder: str | os.PathLike) -> dict[str, Path | None]:
-    """Path of every part of a model folder that is there (None for the others)."""
+    """Path of every part of a model folder that is there (None for the others); the
+    label volume (``labels``) and a CT (``ct``) in any volume format."""
     d = Path(folder)
-    out: dict[str, Path | None] = {k: (d / v if (d / v).is_file() else None)
+    out: dict[str, Path | None] = {k: (d / v if (d / v).exists() else None)
                                    for k, v in FILES.items()}
     out["muscles"] = next((d / n for n in _MUSCLE_FILES if (d / n).is_file()), None)
+    for stem in ("labels", "ct"):
+        out[stem] = next((d / f"{stem}{sfx}" for sfx in _VOLUME_SUFFIXES
+                          if (d / f"{stem}{sfx}").is_file()), None)
     return out
 
 

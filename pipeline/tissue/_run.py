@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, ReadError
+from ..model import FILES, model_files
 from ._maps import MAP_NAMES, UVCanvas
 from ._model import TissueModel, build_tissue_model
 from ._output import face_with_maps, springs_polydata, summary, write_stiffness_png
@@ -36,7 +37,6 @@ from ._surface import as_surface
 
 __all__ = ["run_tissue", "find_model_files", "describe_result"]
 
-_VOLUME_SUFFIXES = (".vti", ".nrrd", ".nhdr", ".nii.gz", ".nii", ".mha", ".mhd")
 _MAP_SUFFIXES = (".png", ".tif", ".tiff", ".vtp")
 
 
@@ -49,20 +49,18 @@ def _first(folder: Path, stem: str, suffixes) -> Path | None:
 
 
 def find_model_files(model_dir: str | os.PathLike) -> dict[str, Path | None]:
-    """The input files of the tissue stage present in ``model_dir``."""
+    """The input files of the tissue stage present in ``model_dir``
+    (:func:`pipeline.model.model_files`) and the painted maps in its ``maps/``."""
     d = Path(model_dir)
     if not d.is_dir():
         raise ReadError(f"model folder {d}: no such folder")
+    found = model_files(d)
     files: dict[str, Path | None] = {
-        "face": d / "face.vtp" if (d / "face.vtp").is_file() else None,
-        "skull": d / "skull.vtp" if (d / "skull.vtp").is_file() else None,
-        "labels": _first(d, "labels", _VOLUME_SUFFIXES),
-        "ct": _first(d, "ct", _VOLUME_SUFFIXES),
-        "range": d / "range.png" if (d / "range.png").is_file() else None,
-        "range_vti": d / "range.vti" if (d / "range.vti").is_file() else None,
+        "face": found["face"], "skull": found["skull"], "labels": found["labels"],
+        "ct": found["ct"], "range": found["range_png"], "range_vti": found["range"],
     }
     for name in MAP_NAMES:
-        files[f"map_{name}"] = _first(d / "maps", name, _MAP_SUFFIXES)
+        files[f"map_{name}"] = _first(d / FILES["maps"], name, _MAP_SUFFIXES)
     return files
 
 
@@ -163,10 +161,10 @@ def run_tissue(
     info = summary(model)
     info["inputs"] = {k: (str(v) if v is not None else None) for k, v in files.items()}
     paths = {
-        "springs": d / "springs.vtp",
-        "stiffness_png": d / "stiffness.png",
-        "summary": d / "tissue.json",
-        "face": d / "face.vtp",
+        "springs": d / FILES["springs"],
+        "stiffness_png": d / FILES["stiffness_png"],
+        "summary": d / FILES["tissue"],
+        "face": d / FILES["face"],
     }
     png_canvas = canvas if canvas.shape is not None else canvas.with_shape(
         _default_picture_shape(canvas))
