@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ._progress import Progress, report, scaled
-from .model import FILES, HeadModel, read_condylar_axis, write_model
+from .model import FILES, HeadModel, read_condylar_axis, write_manifest, write_model
 
 
 def run_pipeline(
@@ -49,8 +49,8 @@ def run_pipeline(
 
     Parameters
     ----------
-    volume_path : path-like
-        The head CT (DICOM folder or volume file).
+    volume_path : path-like or pipeline.io.Volume
+        The head CT (DICOM folder or volume file, or a volume already read).
     out_dir : path-like
         The model folder (created; outputs replaced atomically; never an input).
     cryo_path, fiducials_path : path-like, optional
@@ -138,6 +138,7 @@ def run_pipeline(
         "warnings": warnings,
     }
     write_text_atomic(out / FILES["run"], json.dumps(summary, indent=2) + "\n")
+    write_manifest(out)  # what ParaView's File > Open opens
     report(progress, 1.0, "done")
     summary["expressions"] = expressions
     return summary
@@ -166,4 +167,8 @@ def _check_placement_landmarks(found: Mapping[str, Any], warnings: Sequence[str]
 
 
 def _s(p: Any) -> str | None:
+    from .io import Volume
+
+    if isinstance(p, Volume):  # read elsewhere (ParaView's volume reader): no path to give
+        return "a volume given in memory"
     return None if p is None else str(p)

@@ -188,13 +188,33 @@ def _cmd_library(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_paraview(args: argparse.Namespace) -> int:
+    from ._paraview import launch_paraview, paraview_command
+
+    if args.print_command:
+        cmd, env = paraview_command(args.model, then=args.then)
+        for key in ("PYTHONPATH", "FACEFEM_PLUGIN", "FACEFEM_MODEL", "FACEFEM_THEN"):
+            if key in env:
+                print(f"{key}={env[key]}")
+        print(" ".join(cmd))
+        return 0
+    return launch_paraview(args.model, then=args.then)
+
+
 def _cmd_express(args: argparse.Namespace) -> int:
     from .facs import express, parse_weight_args
 
-    if not args.au and not args.emotion:
-        raise InputError("give at least one --au or --emotion (e.g. --au 12=0.8)")
-    path = express(args.model, args.output, aus=parse_weight_args(args.au),
-                   emotions=parse_weight_args(args.emotion, what="--emotion"),
+    aus, emotions = {}, {}
+    if args.expression:  # a saved expression; --au/--emotion add to or override its weights
+        from .facs import read_expression_file
+
+        aus, emotions = read_expression_file(args.expression)
+    aus.update(parse_weight_args(args.au))
+    emotions.update(parse_weight_args(args.emotion, what="--emotion"))
+    if not aus and not emotions:
+        raise InputError("give at least one --au or --emotion (e.g. --au 12=0.8) or an "
+                         "--expression file")
+    path = express(args.model, args.output, aus=aus, emotions=emotions,
                    user_facs=tuple(args.facs))
     if not args.quiet:
         print(path)
@@ -390,10 +410,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("model", help="model folder (or its au_library.fau)")
     p.add_argument("--au", action="append", default=[], help="AU weight, e.g. 12=0.8 or 12L=1")
     p.add_argument("--emotion", action="append", default=[], help="e.g. happiness=0.5")
+    p.add_argument("--expression", help="an expression file (JSON/TOML tables 'aus' and "
+                                        "'emotions', as the ParaView expression filter saves)")
     p.add_argument("--facs", action="append", default=[], help="user AU/emotion file")
     p.add_argument("-o", "--output", required=True, help="output .vtp")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_express)
+
+    p = sub.add_parser("paraview", help="start ParaView with the FaceFEM plugin (and a model)")
+    p.add_argument("model", nargs="?", help="a model folder (or its model.facefem) to open")
+    p.add_argument("--then", help="a ParaView Python script to run after the start-up")
+    p.add_argument("--print-command", action="store_true",
+                   help="print the command and environment instead of starting ParaView")
+    p.set_defaults(func=_cmd_paraview)
 
     p = sub.add_parser("surgery", help="simulate a surgery plan; post-op face and AU library")
     p.add_argument("model", help="model folder from 'facefem run'")

@@ -23,6 +23,20 @@ It adds (in *Filters > FaceFEM* and *Sources > FaceFEM*):
   *PlanFile*) -> output 0 the post-operative face (``displacement``,
   ``displacement_total``, ``displacement_normal``, ``spring_load``), output
   1 the moved skull; as ``facefem surgery`` but nothing is written.
+- **FaceFEM model** (filter on a volume, e.g. the volume reader's DICOM folder): the
+  whole chain of ``facefem run`` into *OutputFolder*, with its optional inputs
+  (*LandmarkFile*, *LabelsFile* or *MandibleCutFile*, *CondylarAxisFile*,
+  *Vertices*); the progress bar follows the stages; the output is the model as
+  the model reader gives it.
+- **FaceFEM model reader** (File > Open a model folder's ``model.facefem``): the
+  model as blocks ``face``, ``skull``, ``springs``, ``muscles`` with their arrays.
+- **FaceFEM expression editor** (filter on an opened model): one slider (0-1) per
+  action unit and side and per emotion, grouped by face region (brows, eyes,
+  nose, cheeks, mouth, jaw; emotions); the face of the AU library composed at
+  once (Auto Apply: while dragging), coloured by ``displacement_total``.
+  *ExpressionFile* adds a saved expression; *SaveExpression* writes the current
+  weights to *SaveAs* (a file ``facefem express --expression`` takes). The
+  properties panel's *Restore Defaults* puts every slider back to 0.
 - **FaceFEM expression** (source): a face composed from a model's AU
   library (``au_library.fau``): set *ActionUnits* (``12=0.8, 4=0.3``) and
   *Emotions* (``happiness=0.5``); the output carries the ``displacement``
@@ -32,8 +46,8 @@ The classes are thin subclasses of :mod:`pipeline.algorithms` adapters; the
 FaceFEM checkout this file lives in is put on ``sys.path``. An adapter's
 error is shown in ParaView's output window (``FaceFEM: <message>``) and the
 filter's output stays empty. ParaView 5.11's Python plugin loader calls
-``inspect.getargspec``, which Python 3.11 no longer has: start ParaView with
-``PYTHONPATH=plugins/pv511_shim``.
+``inspect.getargspec``, which Python 3.11 no longer has: ``facefem paraview``
+starts ParaView with ``PYTHONPATH=plugins/pv511_shim`` and this plugin loaded.
 """
 
 import inspect
@@ -49,15 +63,18 @@ if _ROOT not in sys.path:
 
 from paraview.util.vtkAlgorithm import smdomain, smhint, smproperty, smproxy  # noqa: E402
 
+import pipeline  # noqa: E402
 from pipeline.algorithms.acquisition import (  # noqa: E402
     EdgeFilter,
     RangeScanFilter,
     SegmentationFilter,
     SkullFilter,
 )
+from pipeline.algorithms.model import ExpressionFilter, ModelBuilder, ModelReader  # noqa: E402
 from pipeline.algorithms.muscles import ExpressionSource  # noqa: E402
 from pipeline.algorithms.readers import VolumeReader  # noqa: E402
 from pipeline.algorithms.surgery import ModelSurgerySource  # noqa: E402
+from pipeline.facs import EMOTIONS, load_facs  # noqa: E402
 from pipeline.surgery import PLAN_PRESETS  # noqa: E402
 
 _EXTENSIONS = "nhdr nrrd mha mhd nii vti"
@@ -267,6 +284,192 @@ class FaceFEMExpression(ExpressionSource):
     @smproperty.stringvector(name="Emotions", default_values="")
     def SetEmotions(self, text):  # noqa: N802
         super().SetEmotions(text)
+
+    def RequestData(self, request, in_info, out_info):  # noqa: N802
+        return _shown(self, super().RequestData(request, in_info, out_info))
+
+
+@smproxy.reader(name="FaceFEMModelReader", label="FaceFEM model reader", extensions="facefem",
+                file_description="FaceFEM model (model.facefem)")
+class FaceFEMModelReader(ModelReader):
+    @smproperty.stringvector(name="FileName")
+    @smdomain.filelist()
+    @smhint.filechooser(extensions="facefem", file_description="FaceFEM model")
+    def SetFileName(self, name):  # noqa: N802 - VTK API
+        super().SetFileName(name)
+
+    def RequestData(self, request, in_info, out_info):  # noqa: N802
+        return _shown(self, super().RequestData(request, in_info, out_info))
+
+
+#: Face regions of the expression editor's slider groups (FACS codes; the rest: "Other").
+REGIONS = (("Brows", ("1", "2", "4")),
+           ("Eyes", ("5", "7", "41", "42", "43", "44", "45", "46")),
+           ("Nose", ("9", "38", "39")),
+           ("Cheeks", ("6", "11", "13", "14")),
+           ("Mouth", ("8", "10", "12", "15", "16", "17", "18", "20", "22", "23", "24", "25",
+                      "28")),
+           ("Jaw", ("26", "27")))
+
+
+def _slider_keys():
+    """(group, weight key, property name, tooltip) of every slider, in panel order."""
+    table = load_facs()
+    region = {c: g for g, codes in REGIONS for c in codes}
+    rows = []
+    for group in [g for g, _ in REGIONS] + ["Other"]:
+        for code, au in table.aus.items():
+            if region.get(code, "Other") != group:
+                continue
+            if not au.muscles:  # the jaw alone (AU 26): one hinge, no sides
+                rows.append((group, code, f"AU{code}",
+                             f"AU {code} {au.name}, 0-1 (1: the FACS apex)"))
+                continue
+            for side, word in (("L", "left"), ("R", "right")):
+                rows.append((group, f"{code}{side}", f"AU{code}{side}",
+                             f"AU {code} {au.name} ({word} side), 0-1 (1: the FACS apex)"))
+    for e in EMOTIONS:
+        rows.append(("Emotions", e, e.capitalize(), f"The {e} emotion (EMFACS prototype), 0-1"))
+    return rows
+
+
+def _expression_editor():
+    """The expression editor's proxy class, one slider method per AU and side and emotion
+    (ParaView writes the properties of a Python proxy in the order of their method names)."""
+    attrs = {}
+    rows = _slider_keys()
+    for i, (_, key, prop, tip) in enumerate(rows):
+        name = f"SetW{i:03d}{prop}"
+        setter = _renamed(_weight_setter(key), name)
+        setter = smdomain.doublerange(min=0.0, max=1.0)(setter)
+        setter = _doc(tip)(setter)
+        setter = smproperty.doublevector(name=prop, default_values=0.0)(setter)
+        attrs[name] = setter
+
+    def SetExpressionFile(self, path):  # noqa: N802
+        ExpressionFilter.SetExpressionFile(self, path or None)
+
+    SetExpressionFile = smhint.filechooser(extensions="json toml",  # noqa: N806
+                                           file_description="FaceFEM expression")(
+        SetExpressionFile)
+    SetExpressionFile = smdomain.filelist()(SetExpressionFile)  # noqa: N806
+    SetExpressionFile = _doc("A saved expression (JSON/TOML) the sliders add to.")(  # noqa: N806
+        SetExpressionFile)
+    attrs["SetA_ExpressionFile"] = smproperty.stringvector(
+        name="ExpressionFile", command="SetA_ExpressionFile", default_values="")(
+        _renamed(SetExpressionFile, "SetA_ExpressionFile"))
+
+    def SetSaveAs(self, path):  # noqa: N802
+        self._save_as = path or ""
+
+    attrs["SetB_SaveAs"] = smproperty.stringvector(
+        name="SaveAs", command="SetB_SaveAs", default_values="")(
+        _doc("Where SaveExpression writes the weights (.json or .toml).")(
+            _renamed(SetSaveAs, "SetB_SaveAs")))
+
+    def SaveNow(self):  # noqa: N802
+        from pipeline.errors import FaceFEMError
+
+        try:
+            if not getattr(self, "_save_as", ""):
+                raise FaceFEMError("set SaveAs to the expression file to write")
+            self.SaveExpression(self._save_as)
+        except FaceFEMError as exc:
+            from vtkmodules.vtkCommonCore import vtkOutputWindow
+
+            vtkOutputWindow.GetInstance().DisplayErrorText(f"FaceFEM: {exc}\n")
+
+    attrs["SaveNow"] = SaveNow
+    attrs["SetC_Save"] = smproperty.xml(
+        '<Property name="SaveExpression" command="SaveNow" panel_widget="command_button">'
+        "<Documentation>Write the current weights to SaveAs.</Documentation></Property>")(
+        _renamed(lambda self: None, "SetC_Save"))
+    groups = []
+    for group in [g for g, _ in REGIONS] + ["Other", "Emotions"]:
+        props = [prop for g, _, prop, _ in rows if g == group]
+        if props:
+            groups.append(f'<PropertyGroup label="{group}">'
+                          + "".join(f'<Property name="{p}"/>' for p in props)
+                          + "</PropertyGroup>")
+    attrs["zzGroups"] = smproperty.xml("".join(groups))(_renamed(lambda self: None, "zzGroups"))
+
+    def RequestData(self, request, in_info, out_info):  # noqa: N802
+        ok = _shown(self, ExpressionFilter.RequestData(self, request, in_info, out_info))
+        if ok and self.warnings:
+            from vtkmodules.vtkCommonCore import vtkOutputWindow
+
+            for w in self.warnings:
+                vtkOutputWindow.GetInstance().DisplayWarningText(w + "\n")
+        return ok
+
+    attrs["RequestData"] = RequestData
+    cls = type("FaceFEMExpressionEditor", (ExpressionFilter,), attrs)
+    cls = smdomain.datatype(dataTypes=["vtkMultiBlockDataSet", "vtkPolyData"],
+                            composite_data_supported=True)(cls)
+    cls = smproperty.input(name="Input", port_index=0)(cls)
+    cls = smhint.xml(_MENU)(cls)
+    return smproxy.filter(name="FaceFEMExpressionEditor", label="FaceFEM expression editor")(cls)
+
+
+def _weight_setter(key):
+    def setter(self, value):
+        self.SetWeight(key, value)
+
+    return setter
+
+
+def _renamed(func, name):
+    func.__name__ = name
+    return func
+
+
+FaceFEMExpressionEditor = _expression_editor()
+
+
+def _file_property(name, command, tip, extensions, description):
+    """A file-name string property (a file chooser) calling ``command``."""
+    def setter(self, path):
+        getattr(ModelBuilder, command.replace("SetP_", "Set"))(self, path or None)
+
+    setter = _renamed(setter, command)
+    setter = smhint.filechooser(extensions=extensions, file_description=description)(setter)
+    setter = smdomain.filelist()(setter)
+    setter = _doc(tip)(setter)
+    return smproperty.stringvector(name=name, command=command, default_values="")(setter)
+
+
+@smproxy.filter(name="FaceFEMModel", label="FaceFEM model")
+@smhint.xml(_MENU)
+@smproperty.input(name="Input", port_index=0)
+@smdomain.datatype(dataTypes=["vtkImageData"], composite_data_supported=False)
+class FaceFEMModel(ModelBuilder):
+    build = staticmethod(pipeline.build_model)
+
+    @smproperty.stringvector(name="OutputFolder", default_values="")
+    @_doc("The model folder to write (as facefem run -o); it opens with the model reader.")
+    @smdomain.filelist()
+    @smhint.xml("<UseDirectoryName/>")
+    def SetOutputFolder(self, path):  # noqa: N802
+        super().SetOutputFolder(path or None)
+
+    SetP_LandmarkFile = _file_property(  # noqa: N815
+        "LandmarkFile", "SetP_LandmarkFile", "Landmarks replacing or adding to the detected "
+        "ones (JSON, CSV, Slicer .mrk.json; LPS mm).", "json csv", "Landmarks")
+    SetP_LabelsFile = _file_property(  # noqa: N815
+        "LabelsFile", "SetP_LabelsFile", "A label volume whose label 5 marks the mandible.",
+        "nrrd nhdr nii mha mhd vti", "Label volume")
+    SetP_MandibleCutFile = _file_property(  # noqa: N815
+        "MandibleCutFile", "SetP_MandibleCutFile", "Or a hand-placed region of the mandible "
+        "(a [[cut]] table, JSON/TOML).", "json toml", "Mandible cut")
+    SetP_CondylarAxisFile = _file_property(  # noqa: N815
+        "CondylarAxisFile", "SetP_CondylarAxisFile", "The condyle centres {left, right} "
+        "(JSON, or a truth.json with condylar_axis).", "json", "Condylar axis")
+
+    @smproperty.intvector(name="Vertices", default_values=20000)
+    @_doc("Vertex count of the face FEM mesh.")
+    @smdomain.intrange(min=500, max=200000)
+    def SetVertices(self, n):  # noqa: N802
+        super().SetVertices(n)
 
     def RequestData(self, request, in_info, out_info):  # noqa: N802
         return _shown(self, super().RequestData(request, in_info, out_info))

@@ -18,7 +18,7 @@ LAYER = {
     "errors": 0, "_progress": 0, "io": 1, "geometry": 2, "fem": 3, "model": 4,
     "acquisition": 5, "tissue": 6, "muscles": 7, "facs": 8, "surgery": 9, "validation": 10,
     "pictures": 11, "report": 11, "batch": 11, "editor": 11, "algorithms": 11,
-    "_chain": 12, "_demo": 13, "_api": 14, "cli": 14, "__init__": 14,
+    "_chain": 12, "_demo": 13, "_api": 14, "_paraview": 14, "cli": 14, "__init__": 14,
 }
 # the presentation packages may use one another (the adapters re-export pictures); the
 # command line reads the package's version

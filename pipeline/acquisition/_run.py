@@ -476,8 +476,11 @@ def acquire(
     regularize_slices: bool = False,
 ) -> AcquisitionResult:
     """``facefem acquire VOLUME [--cryo VOL --fiducials F] [--landmarks L]
-    [--labels L | --mandible-cut CUT] -o MODEL``."""
-    vol = _read(volume_path, regularize=regularize_slices)
+    [--labels L | --mandible-cut CUT] -o MODEL``; ``volume_path`` may also be a
+    :class:`pipeline.io.Volume`."""
+    # a Volume already read (e.g. ParaView's volume reader's output) or a file/folder
+    vol = volume_path if isinstance(volume_path, Volume) else _read(
+        volume_path, regularize=regularize_slices)
     cryo = _read(cryo_path) if cryo_path is not None else None
     fid, names = _fiducials(fiducials_path) if cryo is not None else (None, None)
     lms = read_points(landmarks_path) if landmarks_path is not None else None
@@ -487,8 +490,8 @@ def acquire(
         registration_refine=refine, labels=labels, mandible_cut=mandible_cut_path,
         target_vertices=target_vertices,
         picture=picture, progress=progress,
-        inputs=[volume_path, cryo_path, fiducials_path, landmarks_path, labels_path,
-                mandible_cut_path],
+        inputs=[None if isinstance(volume_path, Volume) else volume_path, cryo_path,
+                fiducials_path, landmarks_path, labels_path, mandible_cut_path],
     )
 
 

@@ -20,6 +20,7 @@ Seed paper sec. 3.2 (FACS), 5 (precomputed facial actions, eq. 20-23) and 6
 
 from ._actions import EMOTIONS, FACS, ActionUnit, Emotion, load_facs, parse_weight_args
 from ._build import JawModel, build_au_library, unit_forces
+from ._expression_file import read_expression_file, write_expression_file
 from ._library import MAGIC, AULibrary
 from ._run import (
     LIBRARY_FILE,
@@ -33,6 +34,6 @@ from ._run import (
 __all__ = [
     "EMOTIONS", "FACS", "LIBRARY_FILE", "MAGIC", "AULibrary", "ActionUnit", "Emotion", "JawModel",
     "au_library_for", "build_au_library", "express", "landmark_table", "load_facs",
-    "parse_weight_args", "run_au_library", "unit_forces",
-    "write_au_outputs",
+    "parse_weight_args", "read_expression_file", "write_expression_file", "run_au_library",
+    "unit_forces", "write_au_outputs",
 ]

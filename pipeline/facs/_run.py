@@ -25,7 +25,16 @@ import numpy as np
 from .._progress import Progress, report, scaled
 from ..errors import InputError
 from ..io import write_text_atomic
-from ..model import FILES, FaceSolver, HeadModel, JawHinge, Surface, read_model, write_model
+from ..model import (
+    FILES,
+    FaceSolver,
+    HeadModel,
+    JawHinge,
+    Surface,
+    read_model,
+    write_manifest,
+    write_model,
+)
 from ..muscles import (
     BoneSurfaces,
     check_attachments,
@@ -143,6 +152,7 @@ def write_au_outputs(model_dir: str | os.PathLike, lib: AULibrary, placed: Mappi
     report(progress, 0.9, "writing expressions.json")
     paths["expressions"] = write_text_atomic(
         d / FILES["expressions"], json.dumps(landmark_table(lib, lib.meta["landmarks"]), indent=1))
+    paths["manifest"] = write_manifest(d)
     report(progress, 1.0, "AU library written")
     return paths
 

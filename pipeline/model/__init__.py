@@ -15,10 +15,14 @@
 
 from ._folder import (
     FILES,
+    MANIFEST,
     find_condylar_axis,
+    manifest_of,
     model_files,
+    model_folder_of,
     model_from_polydata,
     read_model,
+    write_manifest,
     write_model,
 )
 from ._head import MANDIBLE, SKULL, HeadModel
@@ -28,7 +32,8 @@ from ._surface import Surface, landmarks_from_field
 from ._tissue import SoftTissue
 
 __all__ = [
-    "FILES", "FaceSolver", "HeadModel", "JawHinge", "MANDIBLE", "SKULL", "SoftTissue", "Surface",
-    "check_condylar_axis", "detect_condyles", "find_condylar_axis", "landmarks_from_field",
-    "model_files", "model_from_polydata", "read_condylar_axis", "read_model", "write_model",
+    "MANIFEST", "manifest_of", "model_folder_of", "write_manifest", "FILES", "FaceSolver",
+    "HeadModel", "JawHinge", "MANDIBLE", "SKULL", "SoftTissue", "Surface", "check_condylar_axis",
+    "detect_condyles", "find_condylar_axis", "landmarks_from_field", "model_files",
+    "model_from_polydata", "read_condylar_axis", "read_model", "write_model",
 ]

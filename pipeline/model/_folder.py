@@ -47,8 +47,9 @@ from ._jaw import check_condylar_axis, detect_condyles
 from ._surface import Surface
 from ._tissue import SoftTissue
 
-__all__ = ["FILES", "read_model", "write_model", "find_condylar_axis", "model_files",
-           "model_from_polydata"]
+__all__ = ["FILES", "MANIFEST", "read_model", "write_model", "find_condylar_axis",
+           "model_files", "model_from_polydata", "model_folder_of", "manifest_of",
+           "write_manifest"]
 
 #: File of each part of a model folder (the model's parts, then what the stages write
 #: beside them: summaries, pictures, the full-resolution face, the range image).
@@ -78,6 +79,8 @@ FILES = {
     "stiffness_png": "stiffness.png",
     "emotions_png": "emotions.png",
 }
+#: The manifest of a model folder: what File > Open in ParaView opens (the FaceFEM model reader).
+MANIFEST = "model.facefem"
 #: The stage that writes each required part (named in the error when one is missing).
 _STAGE = {"face": "acquisition", "skull": "acquisition", "springs": "tissue"}
 _MUSCLE_FILES = ("muscles.json", "muscles.toml")
@@ -96,6 +99,40 @@ def model_files(folder: str | os.PathLike) -> dict[str, Path | None]:
         out[stem] = next((d / f"{stem}{sfx}" for sfx in _VOLUME_SUFFIXES
                           if (d / f"{stem}{sfx}").is_file()), None)
     return out
+
+
+def model_folder_of(path: str | os.PathLike) -> Path:
+    """The model folder of ``path`` (the folder itself or its ``model.facefem``).
+
+    Raises
+    ------
+    ReadError
+        No such file or folder, or a folder without ``face.vtp`` (not a model).
+    """
+    p = Path(path)
+    if p.is_file() and p.name.endswith(".facefem"):
+        p = p.parent
+    if not p.is_dir():
+        raise ReadError(f"model folder {p}: no such folder")
+    if not (p / FILES["face"]).is_file():
+        raise ReadError(f"{p} is not a FaceFEM model folder (no {FILES['face']}; facefem run "
+                        "-o FOLDER makes one)")
+    return p
+
+
+def manifest_of(path: str | os.PathLike) -> Path:
+    """The manifest of a model (``model.facefem``) when it has one, else its folder."""
+    d = model_folder_of(path)
+    return d / MANIFEST if (d / MANIFEST).is_file() else d
+
+
+def write_manifest(folder: str | os.PathLike) -> Path:
+    """Write ``model.facefem``: the parts the folder has (name -> file), atomically."""
+    d = Path(folder)
+    found = model_files(d)
+    doc = {"format": "FaceFEM model", "version": 1,
+           "parts": {k: p.name for k, p in found.items() if p is not None}}
+    return write_text_atomic(d / MANIFEST, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
 def _read_json(path: Path) -> Any:
@@ -194,6 +231,7 @@ def read_model(folder: str | os.PathLike, *,
     Parameters
     ----------
     folder : path-like
+        The folder, or its manifest ``model.facefem``.
     parts : iterable of str
         What to read: ``face`` (always), ``skull``, ``springs`` (the soft tissue;
         needs the face's tissue maps), ``muscles`` (when the folder has them),
@@ -210,6 +248,8 @@ def read_model(folder: str | os.PathLike, *,
         A file without the arrays its part needs.
     """
     d = Path(folder)
+    if d.is_file() and d.name.endswith(".facefem"):  # the manifest: its folder
+        d = d.parent
     if not d.is_dir():
         raise ReadError(f"model folder {d}: no such folder")
     want = {"face", *parts}
@@ -317,6 +357,8 @@ def write_model(model: HeadModel, folder: str | os.PathLike, *,
     if "condylar_axis" in parts and model.condylar_axis:
         paths["condylar_axis"] = write_text_atomic(
             d / FILES["condylar_axis"], json.dumps(model.condylar_axis, indent=1) + "\n")
+    if (d / FILES["face"]).is_file():
+        paths["manifest"] = write_manifest(d)
     return paths
 
 

@@ -124,7 +124,9 @@ def folder(readme_run):
 def test_read_write_read_keeps_every_part(folder, tmp_path):
     m = read_model(folder)
     paths = write_model(m, tmp_path / "copy")
-    assert set(paths) == {"face", "skull", "springs", "muscles", "condylar_axis"}
+    assert set(paths) == {"face", "skull", "springs", "muscles", "condylar_axis", "manifest"}
+    assert json.loads((tmp_path / "copy" / "model.facefem").read_text())["parts"]["face"] == \
+        "face.vtp"
     r = read_model(tmp_path / "copy")
     np.testing.assert_array_equal(r.face.points, m.face.points)
     np.testing.assert_array_equal(r.face.triangles, m.face.triangles)

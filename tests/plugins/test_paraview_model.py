@@ -1,0 +1,288 @@
+"""The surgeon's model workflow in real ParaView 5.11: open a model (File > Open of its
+model.facefem), expression sliders, save an expression, screenshots, ``facefem paraview``.
+
+The model is the README script's (tests/conftest.py: readme_run, built once per session).
+pvpython writes the proxies' outputs with VTK's own writers; the test compares them with
+the core in this process. An ``ERR|`` line in pvpython's output fails a test: exceptions
+inside RequestData do not change pvpython's exit code.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.facs import AULibrary, read_expression_file
+from pipeline.io import polydata_to_arrays, read_vtp
+from pipeline.model import MANIFEST, read_model
+from tests.conftest import require
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[2]
+PLUGIN = ROOT / "plugins" / "facefem_paraview.py"
+SHIM = ROOT / "plugins" / "pv511_shim"
+
+HEADER = """
+import json, sys
+from paraview.simple import *
+from paraview import servermanager
+from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
+LoadPlugin(sys.argv[1], ns=globals())
+out = {}
+
+def save(proxy, path):
+    w = vtkXMLPolyDataWriter()
+    w.SetFileName(path)
+    w.SetInputData(servermanager.Fetch(proxy))
+    w.Write()
+"""
+
+EDITOR = HEADER + """
+d = sys.argv[3]
+r = FaceFEMmodelreader(FileName=sys.argv[2])
+r.UpdatePipeline()
+mb = servermanager.Fetch(r)
+out["blocks"] = [mb.GetMetaData(i).Get(mb.NAME()) for i in range(mb.GetNumberOfBlocks())]
+out["points"] = {n: mb.GetBlock(i).GetNumberOfPoints() for i, n in enumerate(out["blocks"])}
+e = FaceFEMexpressioneditor(Input=r)
+out["sliders"] = [p for p in e.ListProperties() if p.startswith("AU") or p == "Happiness"]
+e.AU12L = 1.0
+save(e, d + "/au12l.vtp")
+e.AU12L = 0.4
+e.Happiness = 0.5
+e.SaveAs = d + "/mine.json"
+e.SaveExpression()
+save(e, d + "/mine.vtp")
+e2 = FaceFEMexpressioneditor(Input=r, ExpressionFile=d + "/mine.json", AU26=0.5)
+save(e2, d + "/loaded.vtp")
+print("RESULT" + json.dumps(out))
+"""
+
+SCREENSHOTS = HEADER + """
+d = sys.argv[3]
+r = FaceFEMmodelreader(FileName=sys.argv[2])
+e = FaceFEMexpressioneditor(Input=r)
+v = CreateView("RenderView")
+v.ViewSize = [480, 560]
+v.OrientationAxesVisibility = 0
+disp = Show(e, v)
+ColorBy(disp, ("POINTS", "displacement_total"))
+lut = GetColorTransferFunction("displacement_total")
+lut.ApplyPreset("Viridis (matplotlib)", True)
+lut.RescaleTransferFunction(0.0, 4.0)
+disp.SetScalarBarVisibility(v, True)
+b = servermanager.Fetch(e).GetBounds()
+c = [(b[0] + b[1]) / 2, (b[2] + b[3]) / 2, (b[4] + b[5]) / 2]
+v.CameraPosition = [c[0], c[1] - 600.0, c[2]]  # LPS: the face looks along -y
+v.CameraFocalPoint = c
+v.CameraViewUp = [0, 0, 1]
+ResetCamera(v)
+Render(v)
+SaveScreenshot(d + "/rest.png", v, ImageResolution=[480, 560])
+e.AU12L = 1.0
+e.AU12R = 1.0
+Render(v)
+SaveScreenshot(d + "/smile.png", v, ImageResolution=[480, 560])
+print("RESULT" + json.dumps({"ok": True}))
+"""
+
+
+def _pvpython():
+    exe = shutil.which("pvpython")
+    require("ParaView 5.11 (pvpython; Debian package paraview)", exe is not None)
+    return exe
+
+
+def _run(script, tmp_path, *args, xvfb=False):
+    exe = _pvpython()
+    path = tmp_path / "script.py"
+    path.write_text(script)
+    env = {**os.environ, "PYTHONPATH": str(SHIM)}
+    cmd = [exe, "--force-offscreen-rendering", str(path), str(PLUGIN), *map(str, args)]
+    if xvfb:
+        xr = shutil.which("xvfb-run")
+        require("xvfb-run (Debian package xvfb) for ParaView's rendering", xr is not None)
+        cmd = [xr, "-a", exe, str(path), str(PLUGIN), *map(str, args)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    text = proc.stdout + proc.stderr
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")]
+    assert proc.returncode == 0 and lines, text
+    assert "ERR|" not in text, text
+    return json.loads(lines[0][len("RESULT"):])
+
+
+@pytest.fixture(scope="module")
+def model(readme_run):
+    work, _ = readme_run
+    folder = work / "my_model"
+    assert (folder / MANIFEST).is_file()  # facefem run writes the manifest
+    return folder
+
+
+def _points(path):
+    return polydata_to_arrays(read_vtp(path))["points"]
+
+
+def test_the_model_opens_and_the_sliders_compose_as_the_library_says(model, tmp_path):
+    out = _run(EDITOR, tmp_path, model / MANIFEST, tmp_path)
+    assert out["blocks"] == ["face", "skull", "springs", "muscles"]
+    face = polydata_to_arrays(read_vtp(model / "face.vtp"))
+    assert out["points"]["face"] == len(face["points"])
+    assert out["points"]["skull"] == len(polydata_to_arrays(read_vtp(model / "skull.vtp"))["points"])
+    assert {"AU12L", "AU12R", "AU1L", "AU46R", "AU26", "Happiness"} <= set(out["sliders"])
+    assert "AU26L" not in out["sliders"]  # the jaw drop has no sides
+    lib = AULibrary.load(model / "au_library.fau")
+    got = _points(tmp_path / "au12l.vtp")
+    np.testing.assert_allclose(got, lib.compose({"12L": 1.0}), atol=1e-5)
+    # AU12L moves the left mouth corner as the library's AU12L field says; the right one
+    # far less
+    lms = read_model(model, parts=("face",)).landmarks
+    field = lib.named_fields()["AU12L"]
+    moved = {}
+    for side in ("cheilion_l", "cheilion_r"):
+        i = int(np.argmin(np.linalg.norm(lib.x0 - lms[side], axis=1)))
+        np.testing.assert_allclose(got[i] - lib.x0[i], field[i], atol=1e-5)
+        moved[side] = np.linalg.norm(got[i] - lib.x0[i])
+    assert moved["cheilion_l"] > 1.0 and moved["cheilion_l"] > 3 * moved["cheilion_r"]
+
+
+def test_an_expression_saved_in_paraview_is_what_facefem_express_composes(model, tmp_path):
+    _run(EDITOR, tmp_path, model / MANIFEST, tmp_path)
+    aus, emo = read_expression_file(tmp_path / "mine.json")
+    assert aus == {"12L": 0.4} and emo == {"happiness": 0.5}
+    lib = AULibrary.load(model / "au_library.fau")
+    np.testing.assert_allclose(_points(tmp_path / "mine.vtp"),
+                               lib.compose({"12L": 0.4}, {"happiness": 0.5}), atol=1e-5)
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "express", str(model),
+                           "--expression", str(tmp_path / "mine.json"), "-o",
+                           str(tmp_path / "cli.vtp")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    np.testing.assert_allclose(_points(tmp_path / "cli.vtp"), _points(tmp_path / "mine.vtp"),
+                               atol=1e-5)
+    # a loaded expression plus a slider
+    np.testing.assert_allclose(_points(tmp_path / "loaded.vtp"),
+                               lib.compose({"12L": 0.4, "26": 0.5}, {"happiness": 0.5}),
+                               atol=1e-5)
+
+
+def test_screenshots_show_the_face_and_change_with_a_slider(model, tmp_path):
+    from PIL import Image
+
+    _run(SCREENSHOTS, tmp_path, model / MANIFEST, tmp_path, xvfb=True)
+    rest = np.asarray(Image.open(tmp_path / "rest.png").convert("RGB"), float)
+    smile = np.asarray(Image.open(tmp_path / "smile.png").convert("RGB"), float)
+    assert rest.shape == smile.shape == (560, 480, 3)
+    background = np.median(np.concatenate([rest[:5].reshape(-1, 3), rest[-5:].reshape(-1, 3)]),
+                           axis=0)
+    face = np.linalg.norm(rest - background, axis=2) > 30
+    assert 0.15 < face.mean() < 0.9  # the face fills the view, not a blank picture
+    changed = np.linalg.norm(smile - rest, axis=2) > 30
+    assert changed[face].mean() > 0.02  # the smile recolours the mouth region
+    keep = Path(os.environ.get("FACEFEM_SCREENSHOTS", ""))
+    if keep.name:
+        keep.mkdir(parents=True, exist_ok=True)
+        for n in ("rest.png", "smile.png"):
+            shutil.copy(tmp_path / n, keep / n)
+
+
+def test_facefem_paraview_starts_paraview_with_the_plugin_and_the_model(model, tmp_path):
+    xr = shutil.which("xvfb-run")
+    require("xvfb-run (Debian package xvfb) for ParaView's GUI", xr is not None)
+    require("ParaView 5.11 (Debian package paraview)", shutil.which("paraview") is not None)
+    result = tmp_path / "result.json"
+    check = tmp_path / "check.py"
+    check.write_text(f"""
+import json, os
+from paraview import servermanager
+pxm = servermanager.ProxyManager()
+out = {{"reader": pxm.GetPrototypeProxy("sources", "FaceFEMModelReader") is not None,
+        "editor": pxm.GetPrototypeProxy("filters", "FaceFEMExpressionEditor") is not None}}
+m = globals().get("facefem_model")
+out["model_points"] = m.GetDataInformation().GetNumberOfPoints() if m is not None else 0
+with open({str(result)!r}, "w") as fh:
+    json.dump(out, fh)
+os._exit(0)
+""")
+    env = {**os.environ, "HOME": str(tmp_path)}  # no user settings
+    proc = subprocess.run([xr, "-a", sys.executable, "-m", "pipeline.cli", "paraview",
+                           str(model), "--then", str(check)], capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert result.is_file(), proc.stdout + proc.stderr
+    out = json.loads(result.read_text())
+    assert out["reader"] and out["editor"]
+    assert out["model_points"] > 0
+    assert "ERR|" not in proc.stdout + proc.stderr
+
+
+def test_facefem_paraview_without_paraview_says_how_to_install_it(tmp_path):
+    env = {**os.environ, "PATH": str(tmp_path)}  # no paraview on it
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "paraview"],
+                          capture_output=True, text=True, env=env)
+    assert proc.returncode == 2
+    assert "ParaView is not installed" in proc.stderr and "apt install paraview" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_facefem_paraview_refuses_a_folder_that_is_not_a_model(tmp_path):
+    require("ParaView 5.11 (Debian package paraview)", shutil.which("paraview") is not None)
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "paraview", str(tmp_path),
+                           "--print-command"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "is not a FaceFEM model folder" in proc.stderr
+
+
+BUILD = HEADER + """
+d = sys.argv[2]
+r = FaceFEMvolumereader(FileName=d + "/phantom/ct.nrrd")
+m = FaceFEMmodel(Input=r, OutputFolder=d + "/pv_model", LabelsFile=d + "/phantom/labels.nrrd",
+                 CondylarAxisFile=d + "/phantom/truth.json", Vertices=3000)
+alg = m.GetClientSideObject()
+seen = []
+alg.AddObserver("ProgressEvent", lambda o, e: seen.append((o.GetProgress(), o.GetProgressText())))
+m.UpdatePipeline()
+mb = servermanager.Fetch(m)
+out["blocks"] = [mb.GetMetaData(i).Get(mb.NAME()) for i in range(mb.GetNumberOfBlocks())]
+out["progress"] = seen
+print("RESULT" + json.dumps(out))
+"""
+
+
+def test_the_model_filter_builds_the_phantom_model_as_facefem_run_does(tmp_path):
+    from sample_volumes import make_phantom, write_phantom
+
+    write_phantom(make_phantom("small", seed=0), tmp_path / "phantom")
+    out = _run(BUILD, tmp_path, tmp_path)
+    assert out["blocks"] == ["face", "skull", "springs", "muscles"]
+    # ParaView's progress bar moved through the stages, forwards
+    fractions = [f for f, _ in out["progress"]]
+    texts = {t for _, t in out["progress"] if t}
+    assert len(fractions) > 10 and fractions == sorted(fractions) and fractions[-1] >= 0.99
+    assert any("tissue" in t for t in texts) and any("AU library" in t for t in texts)
+    pv = tmp_path / "pv_model"
+    assert (pv / MANIFEST).is_file() and (pv / "au_library.fau").is_file()
+    # the same job on the command line (numpy 2 / VTK 9.7 here, ParaView's 1.24 / 9.2 there)
+    ph = tmp_path / "phantom"
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "run", str(ph / "ct.nrrd"),
+                           "-o", str(tmp_path / "cli_model"), "--labels", str(ph / "labels.nrrd"),
+                           "--condylar-axis", str(ph / "truth.json"), "--vertices", "3000", "-q"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    a, b = read_model(pv), read_model(tmp_path / "cli_model")
+    # the full-resolution face depends only on the range image: equal to rounding; the
+    # reduction to 3000 vertices picks the same count (its Delaunay steps may flip a few
+    # co-circular diagonals between the two numpy/scipy versions, see test_paraview_plugin)
+    full_a = polydata_to_arrays(read_vtp(pv / "face_full.vtp"))["points"]
+    full_b = polydata_to_arrays(read_vtp(tmp_path / "cli_model" / "face_full.vtp"))["points"]
+    np.testing.assert_allclose(full_a, full_b, atol=1e-9, rtol=0)
+    assert abs(a.face.n_points - b.face.n_points) <= 0.01 * b.face.n_points
+    for name, p in b.landmarks.items():
+        assert np.linalg.norm(a.landmarks[name] - p) < 0.5, name
+    assert a.condylar_axis == b.condylar_axis and a.has_mandible and b.has_mandible
