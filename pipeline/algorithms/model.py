@@ -225,6 +225,9 @@ class ExpressionFilter(FaceFEMAlgorithm):
         data = vtkDataObject.GetData(in_info[0], 0) if in_info[0].GetNumberOfInformationObjects() \
             else None
         doc = field_json(data, MODEL_FIELD) if data is not None else None
+        surgery = field_json(data, "surgery") if data is not None else None
+        if isinstance(surgery, dict) and surgery.get("model"):
+            doc = {"folder": surgery["model"]}  # a post-operative face of FaceFEM surgery
         if not isinstance(doc, dict) or "folder" not in doc:
             raise InputError("FaceFEM expression: the input is not a FaceFEM model (open the "
                              "model folder's model.facefem) and no LibraryFile is set")
@@ -262,8 +265,40 @@ class ExpressionFilter(FaceFEMAlgorithm):
                                  f"{', '.join(missing)} (left at 0)")
         pts = lib.compose(aus, emo).astype(np.float64)
         d = pts - lib.x0
-        poly = polydata_from_arrays(pts, triangles=lib.triangles, point_data={
+        info = {"aus": aus, "emotions": emo, "library": str(path)}
+        post = self._postop_face(in_info, lib)
+        if post is not None:
+            # live on a post-operative face: its rest points plus the pre-operative fields at
+            # the FEM vertices (render vertex i is FEM vertex i); exact needs the
+            # post-operative library (facefem surgery builds it)
+            rest, tris = post
+            d = d[: len(rest)]
+            pts, triangles = rest + d, tris
+            info["postoperative"] = ("live: the post-operative rest face plus the "
+                                     "pre-operative AU fields; the post-operative AU library "
+                                     "(facefem surgery MODEL PLAN -o OUT) gives the exact one")
+        else:
+            triangles = lib.triangles
+        poly = polydata_from_arrays(pts, triangles=triangles, point_data={
             "displacement": d, "displacement_total": np.linalg.norm(d, axis=1)})
-        set_field_json(poly, "expression", {"aus": aus, "emotions": emo,
-                                            "library": str(path)})
+        set_field_json(poly, "expression", info)
         vtkPolyData.GetData(out_info, 0).ShallowCopy(poly)
+
+    @staticmethod
+    def _postop_face(in_info: Any, lib) -> tuple[np.ndarray, np.ndarray] | None:
+        """The post-operative FEM face of a FaceFEM surgery input (points, triangles)."""
+        from vtkmodules.vtkCommonDataModel import vtkPolyData
+
+        from ..errors import InputError
+        from ..io import field_json, polydata_to_arrays
+
+        if not in_info[0].GetNumberOfInformationObjects():
+            return None
+        data = vtkPolyData.GetData(in_info[0], 0)
+        if data is None or not isinstance(field_json(data, "surgery"), dict):
+            return None
+        arr = polydata_to_arrays(data)
+        if len(arr["points"]) > len(lib.x0):
+            raise InputError("FaceFEM expression: the post-operative face has more vertices "
+                             "than the AU library's mesh: not this model's face")
+        return arr["points"], arr["triangles"]

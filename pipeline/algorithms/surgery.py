@@ -77,7 +77,7 @@ class SurgerySimulator(FaceFEMAlgorithm):
 
 
 def _set_outputs(out_info: Any, res: Any, uv: np.ndarray, triangles: np.ndarray,
-                 seg: np.ndarray) -> None:
+                 seg: np.ndarray, folder: str | None = None) -> None:
     """Port 0 the post-operative face, port 1 the skull (module docstring for the arrays)."""
     from vtkmodules.vtkCommonDataModel import vtkPolyData
 
@@ -95,7 +95,7 @@ def _set_outputs(out_info: Any, res: Any, uv: np.ndarray, triangles: np.ndarray,
                                                      sk.vertex_segment.astype(np.int32),
                                                  "displacement":
                                                      res.skull_post - res.skull_pre})
-    info = {"plan": res.realised.plan.name, "landmarks": res.landmarks,
+    info = {"plan": res.realised.plan.name, "model": folder, "landmarks": res.landmarks,
             "ratios": res.ratios, "warnings": res.warnings, "segments": sk.names}
     for out in (face_out, skull_out):
         set_field_json(out, "surgery", info)
@@ -147,4 +147,5 @@ class ModelSurgerySource(FaceFEMAlgorithm):
         # the same call as run_surgery, without writing the output files
         res = simulate_model(model, plan, use_boundary=self._use_boundary)
         self.result = res
-        _set_outputs(out_info, res, model.face.uv, model.face.triangles, model.skull_segment)
+        _set_outputs(out_info, res, model.face.uv, model.face.triangles, model.skull_segment,
+                     str(model.folder))

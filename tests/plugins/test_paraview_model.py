@@ -286,3 +286,26 @@ def test_the_model_filter_builds_the_phantom_model_as_facefem_run_does(tmp_path)
     for name, p in b.landmarks.items():
         assert np.linalg.norm(a.landmarks[name] - p) < 0.5, name
     assert a.condylar_axis == b.condylar_axis and a.has_mandible and b.has_mandible
+
+
+POSTOP = HEADER + """
+d = sys.argv[3]
+s = FaceFEMsurgery(ModelFolder=sys.argv[2], Preset="mandibular_advancement_5mm")
+e = FaceFEMexpressioneditor(Input=s, AU12L=1.0)
+save(e, d + "/post_smile.vtp")
+info = json.loads(servermanager.Fetch(e).GetFieldData().GetAbstractArray("expression").GetValue(0))
+out["note"] = info.get("postoperative", "")
+print("RESULT" + json.dumps(out))
+"""
+
+
+def test_sliders_on_the_post_operative_face_add_the_pre_operative_fields(model, tmp_path):
+    from pipeline.surgery import run_surgery
+
+    out = _run(POSTOP, tmp_path, model, tmp_path)
+    assert out["note"].startswith("live: the post-operative rest face plus the pre-operative")
+    res = run_surgery(model, "mandibular_advancement_5mm", tmp_path / "cli", pictures=False)
+    post = res["result"].face_post
+    lib = AULibrary.load(model / "au_library.fau")
+    want = post + lib.named_fields()["AU12L"][: len(post)]
+    np.testing.assert_allclose(_points(tmp_path / "post_smile.vtp"), want, atol=1e-5)
