@@ -68,7 +68,7 @@ from ._segments import (
 )
 
 __all__ = ["Move", "SurgeryPlan", "RealisedPlan", "parse_plan", "load_plan", "realise_plan",
-           "PLAN_PRESETS", "LIMITS"]
+           "place_moves", "PLAN_PRESETS", "LIMITS"]
 
 PLAN_PRESETS = ("mandibular_advancement_5mm", "lefort1_advancement", "jaw_rotation_15deg")
 
@@ -417,7 +417,6 @@ def realise_plan(plan: SurgeryPlan, skull_points, skull_triangles, skull_segment
     """
     if not isinstance(plan, SurgeryPlan):
         raise InputError(f"plan must be a SurgeryPlan, got {type(plan).__name__}")
-    warnings: list[str] = []
     if plan.condylar_axis is not None:  # the plan's own axis wins
         soft = {k: np.asarray(v, float) for k, v in (soft_landmarks or {}).items()}
         condylar_axis = {k: resolve_point(plan.condylar_axis[k], soft,
@@ -443,11 +442,41 @@ def realise_plan(plan: SurgeryPlan, skull_points, skull_triangles, skull_segment
         cuts.extend(pc)
     cuts.extend(cuts_from_specs(plan.cuts, refs))
     skull = cut_skull(p, skull_triangles, base, cuts)
+    transforms, moves, move_warnings = place_moves(plan.moves, skull, refs, condylar_axis)
+    return RealisedPlan(plan=plan, skull=skull, refs=refs, transforms=transforms, moves=moves,
+                        warnings=move_warnings + [f"note: {n}" for n in notes])
+
+
+def place_moves(moves: Sequence[Move], skull: SkullSegments, refs: Mapping[str, np.ndarray],
+                condylar_axis: Mapping[str, Any] | None
+                ) -> tuple[dict[str, RigidTransform], list[dict], list[str]]:
+    """The rigid transform of every segment of a cut skull under a plan's moves.
+
+    Parameters
+    ----------
+    moves : sequence of Move
+        Applied in order; several on one segment compose (a later one after an
+        earlier one).
+    skull : SkullSegments
+    refs : mapping name -> (3,) ndarray
+        Reference points (:func:`reference_points`), for centres and axes.
+    condylar_axis : mapping with "left", "right", or None
+        The hinge of ``hinge_deg`` moves.
+
+    Returns
+    -------
+    transforms : dict segment name -> RigidTransform
+        Identity for segments without a move.
+    infos : list of dict
+        Per move (:attr:`RealisedPlan.moves`).
+    warnings : list of str
+        Moves outside the anatomical ranges (:data:`LIMITS`).
+    """
+    warnings: list[str] = []
     transforms = {n: RigidTransform.identity() for n in skull.names}
-    moves = []
-    for mv in plan.moves:
+    infos = []
+    for mv in moves:
         tr, info = _move_transform(mv, skull, refs, condylar_axis, warnings)
         transforms[mv.segment] = tr.compose(transforms[mv.segment])
-        moves.append(info)
-    return RealisedPlan(plan=plan, skull=skull, refs=refs, transforms=transforms, moves=moves,
-                        warnings=warnings + [f"note: {n}" for n in notes])
+        infos.append(info)
+    return transforms, infos, warnings

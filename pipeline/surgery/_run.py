@@ -132,7 +132,8 @@ def write_surgery_outputs_for(res: SurgeryResult, model: HeadModel, out: Path, *
 
 
 def simulate_model(model: HeadModel, plan: str | os.PathLike | SurgeryPlan, *,
-                   use_boundary: bool = True, solver=None) -> SurgeryResult:
+                   use_boundary: bool = True, solver=None, check_collisions: bool = True
+                   ) -> SurgeryResult:
     """A surgery plan on a head model (:func:`simulate_surgery` on its face, skull, soft
     tissue, muscles and condylar axis); the model's reading warnings come first in the
     result's."""
@@ -146,7 +147,8 @@ def simulate_model(model: HeadModel, plan: str | os.PathLike | SurgeryPlan, *,
     res = simulate_surgery(model.face, model.skull.points, model.skull.triangles,
                            model.skull_segment, model.tissue, p,
                            condylar_axis=model.condylar_axis, muscles=muscles,
-                           use_boundary=use_boundary, solver=solver)
+                           use_boundary=use_boundary, solver=solver,
+                           check_collisions=check_collisions)
     res.warnings[:0] = model.warnings
     return res
 

@@ -433,6 +433,28 @@ def _ratio_rows(rows_by_name: Mapping[str, dict]) -> tuple[list[dict], list[str]
     return out, notes
 
 
+def landmark_uv(face: Surface) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """The face's soft-tissue landmarks on its surface, where the FEM field is evaluated.
+
+    Returns
+    -------
+    names : list of str
+    points : (Q, 3) ndarray
+        The landmarks, LPS mm.
+    uv : (Q, 2) ndarray
+        (u, v) of their closest points on the face, mm.
+    distance : (Q,) ndarray
+        Their distance from the face, mm.
+    """
+    names = list(face.landmarks)
+    if not names:
+        return [], np.zeros((0, 3)), np.zeros((0, 2)), np.zeros(0)
+    q = np.array([face.landmarks[n] for n in names])
+    _, tri, bary, dist = geometry.TriangleLocator(face.points, face.triangles).closest(q)
+    uv = np.einsum("qk,qkj->qj", bary, face.uv[face.triangles[tri]])
+    return names, q, uv, dist
+
+
 def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment,
                      tissue: SoftTissue, plan: SurgeryPlan | RealisedPlan, *,
                      condylar_axis: Mapping[str, Any] | None = None,
@@ -520,11 +542,8 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
 
     # landmark table: soft landmarks follow the C1 FEM field at their (u, v)
     rows = []
-    names = list(face.landmarks)
+    names, q, uv, dist = landmark_uv(face)
     if names:
-        q = np.array([face.landmarks[n] for n in names])
-        _, tri, bary, dist = geometry.TriangleLocator(x0, face.triangles).closest(q)
-        uv = np.einsum("qk,qkj->qj", bary, face.uv[face.triangles[tri]])
         a_l = np.asarray(solver.evaluate(coeffs, uv)).reshape(-1, 3)
         post = t_ref.apply(q + a_l)
         for i, n in enumerate(names):
