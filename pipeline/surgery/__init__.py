@@ -42,7 +42,9 @@ from ._plan import (
     hinge_transform,
     load_plan,
     parse_plan,
+    plan_text,
     realise_plan,
+    write_plan,
 )
 from ._run import read_surgery_model, run_surgery, simulate_model
 from ._segments import (
@@ -72,7 +74,7 @@ __all__ = [
     "RealisedPlan", "SkullSegments", "SurgeryPlan", "SurgeryResult", "cut_skull",
     "expression_displacement", "hinge_transform", "jaw_rotation",
     "jaw_rotation_anchor_displacements", "landmark_table_csv", "load_cut_presets", "load_plan",
-    "move_muscles", "parse_plan", "preset_cuts", "read_surgery_model", "realise_plan",
+    "move_muscles", "parse_plan", "plan_text", "preset_cuts", "read_surgery_model", "realise_plan",
     "reference_points", "run_surgery", "segment_collisions", "segment_labels", "simulate_model",
-    "simulate_surgery", "spring_displacements", "write_surgery_outputs",
+    "simulate_surgery", "spring_displacements", "write_plan", "write_surgery_outputs",
 ]

@@ -35,6 +35,9 @@ A plan (all keys but ``move`` optional)::
 ``lefort1_advancement``, ``jaw_rotation_15deg``; :func:`load_plan` accepts a
 preset name where a path is expected.
 
+:func:`write_plan` writes a plan mapping back as such a file (what live
+surgery's moves become, :class:`pipeline.surgery.LiveSurgery`).
+
 Anatomical ranges (:data:`LIMITS`) are checked when a plan is placed on a
 head (:func:`realise_plan`); a move outside them is carried out and a warning
 is recorded (and written to every output).
@@ -44,6 +47,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -53,8 +57,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import FormatError, InputError, ReadError
+from ..errors import FormatError, InputError, OutputError, ReadError
 from ..geometry import RigidTransform
+from ..io import write_text_atomic
 from ..model import JawHinge
 from ._segments import (
     SkullSegments,
@@ -68,7 +73,7 @@ from ._segments import (
 )
 
 __all__ = ["Move", "SurgeryPlan", "RealisedPlan", "parse_plan", "load_plan", "realise_plan",
-           "place_moves", "PLAN_PRESETS", "LIMITS"]
+           "place_moves", "plan_text", "write_plan", "PLAN_PRESETS", "LIMITS"]
 
 PLAN_PRESETS = ("mandibular_advancement_5mm", "lefort1_advancement", "jaw_rotation_15deg")
 
@@ -296,6 +301,100 @@ def load_plan(path_or_preset: str | os.PathLike) -> SurgeryPlan:
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
         raise FormatError(f"surgery plan {p}: not valid {suffix[1:].upper()} ({exc})") from None
     return parse_plan(data, source=str(p))
+
+
+def _plain(value: Any, where: str) -> Any:
+    """``value`` as JSON/TOML types (numpy scalars and arrays, tuples -> lists)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, str | bool | np.bool_):
+        return value if isinstance(value, str) else bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        if not np.isfinite(value):
+            raise InputError(f"{where}: {value!r} cannot be written to a plan")
+        return float(value)
+    if isinstance(value, np.ndarray | Sequence):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    raise InputError(f"{where}: {type(value).__name__} {value!r} cannot be written to a plan")
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else json.dumps(key)
+
+
+def _toml_value(value: Any) -> str:
+    # JSON's string escapes are TOML's; repr() of a float is a TOML float that reads back
+    # to the same double
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}"
+                               for k, v in value.items()) + "}"
+    return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+
+
+def plan_text(data: Mapping[str, Any], *, fmt: str = "toml") -> str:
+    """A plan mapping as the text of a ``.toml`` or ``.json`` file :func:`load_plan` reads.
+
+    Lists of tables (``cut``, ``move``) become ``[[cut]]``/``[[move]]`` sections,
+    other tables inline tables; floats are written so that they read back as
+    the same doubles (a round trip through :func:`load_plan` is exact).
+
+    Raises
+    ------
+    InputError
+        The plan is invalid (:func:`parse_plan`), or holds a value a plan file
+        cannot (None, NaN, an object).
+    """
+    if fmt not in ("toml", "json"):
+        raise InputError(f"fmt must be 'toml' or 'json', got {fmt!r}")
+    doc = _plain(data, "plan")
+    if not isinstance(doc, dict):
+        raise InputError(f"a plan must be a table, got {type(data).__name__}")
+    parse_plan(doc, source="the plan to write")
+    if fmt == "json":
+        return json.dumps(doc, indent=2) + "\n"
+
+    def is_tables(v):
+        return isinstance(v, list) and v and all(isinstance(e, dict) for e in v)
+
+    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in doc.items() if not is_tables(v)]
+    for k, v in doc.items():
+        if is_tables(v):
+            for entry in v:
+                lines += ["", f"[[{_toml_key(k)}]]"]
+                lines += [f"{_toml_key(ek)} = {_toml_value(ev)}" for ek, ev in entry.items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_plan(data: Mapping[str, Any], path: str | os.PathLike) -> Path:
+    """Write a plan mapping to ``path`` (``.toml`` or ``.json``, atomically); returns the path.
+
+    ``load_plan(path)`` reads back the same plan, to the last bit of every number.
+
+    Raises
+    ------
+    OutputError
+        ``path`` has another extension.
+    InputError
+        See :func:`plan_text`.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in (".toml", ".json"):
+        raise OutputError(f"surgery plan {p}: unknown extension {suffix!r}; use .toml or .json")
+    return write_text_atomic(p, plan_text(data, fmt=suffix[1:]))
 
 
 @dataclass

@@ -105,3 +105,49 @@ def test_plan_condylar_axis_relative_to_landmarks(head):
     np.testing.assert_allclose(r.refs["condyle_l"], stomion + [45.0, 80.0, 27.0])
     np.testing.assert_allclose(r.transforms["mandible"].apply(r.refs["condyle_l"]),
                                r.refs["condyle_l"], atol=1e-9)
+
+
+_AWKWARD = {
+    "name": "round trip", "description": 'quotes " and \\ and \u00e9\nsecond line',
+    "osteotomies": ["lefort1", {"preset": "genioplasty", "segment": "mandible"}],
+    "on_collision": "error", "spring_target": "anchor",
+    "bony_landmarks": {"upper_incisor": [0.1, -82.0 / 3.0, -1e-17]},
+    "condylar_axis": {"left": [45.0, -5.0, -25.0], "right": {"landmark": "nasion",
+                                                             "offset_mm": [-45, -20, -60]}},
+    "cut": [{"name": "my cut", "segment": "skull", "point": {"between": ["nasion", "pogonion"],
+                                                             "t": 0.25},
+             "normal": [0, 0, -1], "positive": "upper",
+             "bounds": [{"point": [0, -30, 0], "normal": [0.0, -1.0, 1e300]}]}],
+    "move": [{"segment": "maxilla", "translation_mm": [0.1, -0.0, 2.0 ** -40],
+              "rotation_deg": [1.0 / 7.0, 0, 0], "centre": [-0.3, -55.5, -44.123456789012345],
+              "order": "zyx"},
+             {"segment": "mandible", "hinge_deg": 12}],
+}
+
+
+@pytest.mark.parametrize("suffix", [".toml", ".json"])
+def test_written_plans_read_back_bit_for_bit(tmp_path, suffix):
+    from pipeline.surgery import write_plan
+
+    path = write_plan(_AWKWARD, tmp_path / f"plan{suffix}")
+    plan = load_plan(path)
+    assert plan.raw == _AWKWARD
+    # -0.0 and the tiny numbers survive as the same doubles
+    t = plan.moves[0].spec["translation_mm"]
+    assert np.signbit(t[1]) and t[2] == 2.0 ** -40
+    assert plan.raw["bony_landmarks"]["upper_incisor"][1] == -82.0 / 3.0
+
+
+def test_plan_writing_refuses_what_a_plan_file_cannot_hold(tmp_path):
+    from pipeline.errors import OutputError
+    from pipeline.surgery import plan_text, write_plan
+
+    with pytest.raises(InputError, match="unknown key"):
+        plan_text({"move": [], "moves": []})
+    with pytest.raises(InputError, match=r"plan\.move\[0\]\.hinge_deg: nan cannot be written"):
+        plan_text({"move": [{"segment": "mandible", "hinge_deg": float("nan")}]})
+    with pytest.raises(InputError, match="NoneType"):
+        plan_text({"description": None, "move": []})
+    with pytest.raises(OutputError, match=r"\.yaml"):
+        write_plan({"move": []}, tmp_path / "plan.yaml")
+    assert not list(tmp_path.iterdir())
