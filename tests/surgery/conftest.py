@@ -5,6 +5,9 @@ Skull: cranium + maxilla (segment 0) and a mandible with rami and condyles
 cylinder sector (radius 85 mm about the z axis, the range scan's geometry)
 with u = R theta, v = z, a regular (u, v) grid. Springs: one per face node
 to its nearest bone vertex; k = 2 N/mm, alpha = 1 N/mm, beta = 5 N mm.
+
+``phantom_model``: the small sample phantom through the real acquisition and
+tissue stages, a model folder (once per session).
 """
 
 from __future__ import annotations
@@ -116,3 +119,22 @@ class Head:
 @pytest.fixture(scope="session")
 def head():
     return Head()
+
+
+@pytest.fixture(scope="session")
+def phantom_model(tmp_path_factory):
+    """The small phantom through the acquisition and tissue stages (3000 face vertices):
+    the model folder, the phantom and the tissue model; built once per session."""
+    import json
+
+    from pipeline.acquisition import run_acquisition
+    from pipeline.tissue import run_tissue
+    from sample_volumes import make_phantom
+
+    ph = make_phantom("small", seed=0)
+    out = tmp_path_factory.mktemp("phantom_model")
+    run_acquisition(ph.ct, out_dir=out, labels=ph.labels, landmarks=ph.truth["landmarks"],
+                    target_vertices=3000, picture=False)
+    (out / "condylar_axis.json").write_text(json.dumps(ph.truth["condylar_axis"]))
+    tissue = run_tissue(out)["model"]
+    return out, ph, tissue

@@ -1,4 +1,5 @@
-"""The surgery presets on the small phantom, through the acquisition and tissue stages."""
+"""The surgery presets on the small phantom, through the acquisition and tissue stages
+(the ``phantom_model`` fixture of conftest.py)."""
 
 from __future__ import annotations
 
@@ -8,21 +9,6 @@ import numpy as np
 import pytest
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def phantom_model(tmp_path_factory):
-    from pipeline.acquisition import run_acquisition
-    from pipeline.tissue import run_tissue
-    from sample_volumes import make_phantom
-
-    ph = make_phantom("small", seed=0)
-    out = tmp_path_factory.mktemp("phantom_model")
-    run_acquisition(ph.ct, out_dir=out, labels=ph.labels, landmarks=ph.truth["landmarks"],
-                    target_vertices=3000, picture=False)
-    (out / "condylar_axis.json").write_text(json.dumps(ph.truth["condylar_axis"]))
-    tissue = run_tissue(out)["model"]
-    return out, ph, tissue
 
 
 def _rows(res):
