@@ -28,10 +28,23 @@ plan, condylar_axis=...)`` with a :class:`pipeline.model.Surface` face and a
 :class:`pipeline.model.SoftTissue`. Writing a model folder's outputs:
 :func:`run_surgery` (``facefem surgery MODEL PLAN -o OUT``).
 The jaw part of AUs 25-27: :func:`jaw_rotation_anchor_displacements`.
+
+Live surgery (:class:`LiveSurgery`): per movable segment six unit move fields
+(1 mm along x, y, z; the linearised 1-degree rotations about x, y, z through
+the segment's pivot), precomputed with one factorisation; any small move of
+the segments is their linear combination (one matrix-vector product), the
+exact solve and the plan file of the current moves one call away::
+
+    live = S.LiveSurgery(head, ["lefort1", "bsso"])
+    live.set_move("maxilla", translation_mm=(0, -4, 0), rotation_deg=(3, 0, 0))
+    live.preview().face_post          # real time
+    live.exact().face_post            # = facefem surgery MODEL PLAN with
+    live.save_plan("plan.toml")       #   this plan
 """
 
 # the demo's surgery step (``facefem demo``): importable, not part of __all__
 from ._demo import run_surgery_demo as run_surgery_demo
+from ._live import LINEAR_TOLERANCE_MM, UNIT_MOVES, LivePreview, LiveSurgery, SegmentMove
 from ._outputs import landmark_table_csv, write_surgery_outputs
 from ._plan import (
     LIMITS,
@@ -70,11 +83,13 @@ from ._simulate import (
 )
 
 __all__ = [
-    "BASE_SEGMENTS", "BONY_LANDMARKS", "LIMITS", "Move", "PLAN_PRESETS", "RATIO_PAIRS",
-    "RealisedPlan", "SkullSegments", "SurgeryPlan", "SurgeryResult", "cut_skull",
+    "BASE_SEGMENTS", "BONY_LANDMARKS", "LIMITS", "LINEAR_TOLERANCE_MM", "LivePreview",
+    "LiveSurgery", "Move", "PLAN_PRESETS", "RATIO_PAIRS", "RealisedPlan", "SegmentMove",
+    "SkullSegments", "SurgeryPlan", "SurgeryResult", "UNIT_MOVES", "cut_skull",
     "expression_displacement", "hinge_transform", "jaw_rotation",
     "jaw_rotation_anchor_displacements", "landmark_table_csv", "load_cut_presets", "load_plan",
-    "move_muscles", "parse_plan", "plan_text", "preset_cuts", "read_surgery_model", "realise_plan",
-    "reference_points", "run_surgery", "segment_collisions", "segment_labels", "simulate_model",
-    "simulate_surgery", "spring_displacements", "write_plan", "write_surgery_outputs",
+    "move_muscles", "parse_plan", "plan_text", "preset_cuts", "read_surgery_model",
+    "realise_plan", "reference_points", "run_surgery", "segment_collisions", "segment_labels",
+    "simulate_model", "simulate_surgery", "spring_displacements", "write_plan",
+    "write_surgery_outputs",
 ]
