@@ -1,12 +1,13 @@
-"""Benchmark: ParaView slider latency of the expression editor (issue #13), in pvpython.
+"""Benchmark: ParaView slider latency of the expression editor and live surgery (#13).
 
 On the demo's 20k-vertex face (the full phantom's model, built once here unless
 ``--model DIR`` is given): the time from a slider change (a property set) to the
 updated output (``UpdatePipeline``) of the FaceFEM expression editor, in
 Debian's ParaView 5.11 (pvpython), against the composition bound of the same
 fields measured in the same process (``AULibrary.compose`` of the same weights;
-the editor adds building the output polydata and ParaView's pipeline). Target
-under 50 ms.
+the editor adds building the output polydata and ParaView's pipeline); the same
+for a segment slider of the live surgery against ``LiveSurgery.compose``. Target
+under 50 ms each.
 
 Run: ``.venv/bin/python benchmarks/paraview_sliders.py [--model DIR]``; replaces its
 section of benchmarks/RESULTS.md.
@@ -54,12 +55,35 @@ for i in range(20):
     e.Happiness = 0.3 + 0.03 * i
     e.UpdatePipeline()
     emo.append(time.perf_counter() - t0)
+s = FaceFEMlivesurgery(Input=r, Osteotomies="lefort1+bsso")
+t0 = time.perf_counter()
+s.UpdatePipeline()  # reads the model, factorises, computes the unit fields
+first = time.perf_counter() - t0
+from pipeline.surgery import LiveSurgery
+live = s.GetClientSideObject().session(json.loads(servermanager.Fetch(r).GetFieldData()
+                                       .GetAbstractArray("facefem_model").GetValue(0))["folder"])
+seg, seg_bound = [], []
+for i in range(40):
+    t = -1.0 - 4.0 * ((i % 7) / 6.0)
+    t0 = time.perf_counter()
+    s.MandibleBodyTy = t
+    s.UpdatePipeline()
+    seg.append(time.perf_counter() - t0)
+    live.set_move("mandible_body", translation_mm=(0.0, t, 0.0))
+    t0 = time.perf_counter()
+    live.compose(live.coefficients())
+    seg_bound.append(time.perf_counter() - t0)
 n = servermanager.Fetch(e).GetNumberOfPoints()
 print("RESULT" + json.dumps({"slider_ms": 1e3 * statistics.median(slider[5:]),
                              "slider_max_ms": 1e3 * max(slider[5:]),
                              "bound_ms": 1e3 * statistics.median(bound[5:]),
                              "emotion_ms": 1e3 * statistics.median(emo[5:]),
-                             "render_vertices": n, "fields": len(lib.names)}))
+                             "render_vertices": n, "fields": len(lib.names),
+                             "segment_ms": 1e3 * statistics.median(seg[5:]),
+                             "segment_max_ms": 1e3 * max(seg[5:]),
+                             "segment_bound_ms": 1e3 * statistics.median(seg_bound[5:]),
+                             "live_first_s": first,
+                             "face_vertices": live.model.face.n_points}))
 """
 
 
@@ -102,10 +126,17 @@ def main() -> None:
         f"  emotion slider: median {r['emotion_ms']:.1f} ms",
         f"  composition bound of the same fields (AULibrary.compose, same process): "
         f"{r['bound_ms']:.2f} ms; slider / bound = {r['slider_ms'] / r['bound_ms']:.1f}x",
+        f"live surgery (Le Fort I + BSSO), {r['face_vertices']} face vertices:",
+        f"  first update (read, factorise, unit fields): {r['live_first_s']:.1f} s",
+        f"  segment slider change -> updated output: median {r['segment_ms']:.1f} ms, max "
+        f"{r['segment_max_ms']:.1f} ms (target < 50 ms)",
+        f"  composition bound of the same fields (LiveSurgery.compose, same process): "
+        f"{r['segment_bound_ms']:.2f} ms; slider / bound = "
+        f"{r['segment_ms'] / r['segment_bound_ms']:.1f}x",
     ]
     print("\n".join(out))
     results = ROOT / "benchmarks" / "RESULTS.md"
-    head = "## ParaView sliders (expression editor)"
+    head = "## ParaView sliders (expression editor, live surgery)"
     stamp = (f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, "
              f"{platform.processor() or platform.machine()}, pvpython")
     section = f"{head}\n\n{stamp}\n\n```\n" + "\n".join(out) + "\n```\n"

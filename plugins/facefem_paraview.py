@@ -37,6 +37,16 @@ It adds (in *Filters > FaceFEM* and *Sources > FaceFEM*):
   *ExpressionFile* adds a saved expression; *SaveExpression* writes the current
   weights to *SaveAs* (a file ``facefem express --expression`` takes). The
   properties panel's *Restore Defaults* puts every slider back to 0.
+- **FaceFEM live surgery** (filter on an opened model): bone segments moved with
+  sliders, the face following at once (unit move fields, one factorisation):
+  *Osteotomies* (none, Le Fort I, BSSO, genioplasty and combinations) or
+  *PlanFile* (its cuts) make the segments; per segment (maxilla, mandible body,
+  chin, the uncut mandible) translations Tx, Ty, Tz (mm, LPS: advancement is
+  -y) and rotations Rx, Ry, Rz (degrees about the segment's pivot), the jaw's
+  opening; *Exact* shows the full surgery solve of the same moves; *SaveAs* +
+  *SavePlan* write them as a plan ``facefem surgery`` runs. Output 0 the
+  post-operative face, 1 the moved bone; the expression editor on output 0
+  gives the post-operative expressions.
 - **FaceFEM expression** (source): a face composed from a model's AU
   library (``au_library.fau``): set *ActionUnits* (``12=0.8, 4=0.3``) and
   *Emotions* (``happiness=0.5``); the output carries the ``displacement``
@@ -73,7 +83,12 @@ from pipeline.algorithms.acquisition import (  # noqa: E402
 from pipeline.algorithms.model import ExpressionFilter, ModelBuilder, ModelReader  # noqa: E402
 from pipeline.algorithms.muscles import ExpressionSource  # noqa: E402
 from pipeline.algorithms.readers import VolumeReader  # noqa: E402
-from pipeline.algorithms.surgery import ModelSurgerySource  # noqa: E402
+from pipeline.algorithms.surgery import (  # noqa: E402
+    MOVE_COMPONENTS,
+    OSTEOTOMY_CHOICES,
+    LiveSurgeryFilter,
+    ModelSurgerySource,
+)
 from pipeline.facs import EMOTIONS, load_facs  # noqa: E402
 from pipeline.surgery import PLAN_PRESETS  # noqa: E402
 
@@ -473,3 +488,120 @@ class FaceFEMModel(ModelBuilder):
 
     def RequestData(self, request, in_info, out_info):  # noqa: N802
         return _shown(self, super().RequestData(request, in_info, out_info))
+
+
+#: The live surgery's slider groups: segment -> (label, components).
+LIVE_SEGMENTS = (("maxilla", "Maxilla", MOVE_COMPONENTS[:6]),
+                 ("mandible_body", "MandibleBody", MOVE_COMPONENTS[:6]),
+                 ("chin", "Chin", MOVE_COMPONENTS[:6]),
+                 ("mandible", "Mandible", MOVE_COMPONENTS))
+_COMPONENT_DOC = {"tx": "translation along x (mm, LPS: to the left)",
+                  "ty": "translation along y (mm, LPS: backwards; advancement is negative)",
+                  "tz": "translation along z (mm, up)",
+                  "rx": "rotation about x through the segment's pivot (degrees)",
+                  "ry": "rotation about y through the pivot (degrees)",
+                  "rz": "rotation about z through the pivot (degrees)",
+                  "hinge": "opening about the condylar axis (degrees; positive opens)"}
+
+
+def _move_setter(segment, component):
+    def setter(self, value):
+        self.SetMove(segment, component, value)
+
+    return setter
+
+
+def _live_surgery():
+    attrs = {}
+    groups = []
+    i = 0
+    for seg, label, comps in LIVE_SEGMENTS:
+        names = []
+        for comp in comps:
+            prop = f"{label}{'JawOpening' if comp == 'hinge' else comp.capitalize()}"
+            name = f"SetM{i:03d}{prop}"
+            i += 1
+            lo, hi = (0.0, 30.0) if comp == "hinge" else (-15.0, 15.0)
+            setter = _renamed(_move_setter(seg, comp), name)
+            setter = smdomain.doublerange(min=lo, max=hi)(setter)
+            setter = _doc(f"{label}: {_COMPONENT_DOC[comp]}")(setter)
+            attrs[name] = smproperty.doublevector(name=prop, default_values=0.0)(setter)
+            names.append(prop)
+        groups.append(f'<PropertyGroup label="{label}">'
+                      + "".join(f'<Property name="{p}"/>' for p in names) + "</PropertyGroup>")
+
+    def SetOsteotomies(self, name):  # noqa: N802
+        LiveSurgeryFilter.SetOsteotomies(self, name)
+
+    attrs["SetA_Osteotomies"] = smproperty.xml(
+        _strings("Osteotomies", tuple(OSTEOTOMY_CHOICES), "none").replace(
+            'command="SetOsteotomies"', 'command="SetA_Osteotomies"'))(
+        _renamed(SetOsteotomies, "SetA_Osteotomies"))
+
+    def SetPlanFile(self, path):  # noqa: N802
+        LiveSurgeryFilter.SetPlanFile(self, path or None)
+
+    fn = _renamed(SetPlanFile, "SetB_PlanFile")
+    fn = smhint.filechooser(extensions="toml json", file_description="FaceFEM surgery plan")(fn)
+    fn = smdomain.filelist()(fn)
+    fn = _doc("A plan whose cuts make the segments (its moves are not applied); when set "
+              "it is used instead of Osteotomies.")(fn)
+    attrs["SetB_PlanFile"] = smproperty.stringvector(name="PlanFile", command="SetB_PlanFile",
+                                                     default_values="")(fn)
+
+    def SetExact(self, flag):  # noqa: N802
+        LiveSurgeryFilter.SetExact(self, flag)
+
+    fn = _doc("Show the full surgery solve of the same moves (as facefem surgery) instead "
+              "of the preview; seconds, not real time.")(_renamed(SetExact, "SetC_Exact"))
+    fn = smdomain.xml('<BooleanDomain name="bool"/>')(fn)
+    attrs["SetC_Exact"] = smproperty.intvector(name="Exact", command="SetC_Exact",
+                                               default_values=0)(fn)
+
+    def SetSaveAs(self, path):  # noqa: N802
+        self._save_as = path or ""
+
+    attrs["SetD_SaveAs"] = smproperty.stringvector(
+        name="SaveAs", command="SetD_SaveAs", default_values="")(
+        _doc("Where SavePlan writes the moves (.toml or .json).")(
+            _renamed(SetSaveAs, "SetD_SaveAs")))
+
+    def SavePlanNow(self):  # noqa: N802
+        from pipeline.errors import FaceFEMError
+
+        try:
+            if not getattr(self, "_save_as", ""):
+                raise FaceFEMError("set SaveAs to the plan file to write")
+            self.SavePlan(self._save_as)
+        except FaceFEMError as exc:
+            from vtkmodules.vtkCommonCore import vtkOutputWindow
+
+            vtkOutputWindow.GetInstance().DisplayErrorText(f"FaceFEM: {exc}\n")
+
+    attrs["SavePlanNow"] = SavePlanNow
+    attrs["SetE_Save"] = smproperty.xml(
+        '<Property name="SavePlan" command="SavePlanNow" panel_widget="command_button">'
+        "<Documentation>Write the current moves, with the cuts, as a plan file.</Documentation>"
+        "</Property>")(_renamed(lambda self: None, "SetE_Save"))
+    attrs["zzGroups"] = smproperty.xml("".join(groups))(_renamed(lambda self: None, "zzGroups"))
+
+    def RequestData(self, request, in_info, out_info):  # noqa: N802
+        ok = _shown(self, LiveSurgeryFilter.RequestData(self, request, in_info, out_info))
+        if ok and self.warnings:
+            from vtkmodules.vtkCommonCore import vtkOutputWindow
+
+            for w in self.warnings:
+                vtkOutputWindow.GetInstance().DisplayWarningText(w + "\n")
+        return ok
+
+    attrs["RequestData"] = RequestData
+    cls = type("FaceFEMLiveSurgery", (LiveSurgeryFilter,), attrs)
+    cls = smdomain.datatype(dataTypes=["vtkMultiBlockDataSet"], composite_data_supported=True)(cls)
+    cls = smproperty.input(name="Input", port_index=0)(cls)
+    cls = smproperty.xml('<OutputPort name="PostOpSkull" index="1"/>')(cls)
+    cls = smproperty.xml('<OutputPort name="PostOpFace" index="0"/>')(cls)
+    cls = smhint.xml(_MENU)(cls)
+    return smproxy.filter(name="FaceFEMLiveSurgery", label="FaceFEM live surgery")(cls)
+
+
+FaceFEMLiveSurgery = _live_surgery()

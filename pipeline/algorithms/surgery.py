@@ -28,7 +28,8 @@ import numpy as np
 
 from ._vtk import FaceFEMAlgorithm
 
-__all__ = ["SurgerySimulator", "ModelSurgerySource"]
+__all__ = ["SurgerySimulator", "ModelSurgerySource", "LiveSurgeryFilter", "OSTEOTOMY_CHOICES",
+           "MOVE_COMPONENTS"]
 
 
 class SurgerySimulator(FaceFEMAlgorithm):
@@ -149,3 +150,153 @@ class ModelSurgerySource(FaceFEMAlgorithm):
         self.result = res
         _set_outputs(out_info, res, model.face.uv, model.face.triangles, model.skull_segment,
                      str(model.folder))
+
+
+#: The osteotomy choices of :class:`LiveSurgeryFilter` (``Osteotomies``): name -> cuts.
+OSTEOTOMY_CHOICES = {
+    "none": (),
+    "lefort1": ("lefort1",),
+    "bsso": ("bsso",),
+    "genioplasty": ("genioplasty",),
+    "lefort1+bsso": ("lefort1", "bsso"),
+    "lefort1+bsso+genioplasty": ("lefort1", "bsso",
+                                 {"preset": "genioplasty", "segment": "mandible_body"}),
+}
+#: Components of a segment's move: translation (mm), rotation about its pivot (deg), opening.
+MOVE_COMPONENTS = ("tx", "ty", "tz", "rx", "ry", "rz", "hinge")
+
+
+class LiveSurgeryFilter(FaceFEMAlgorithm):
+    """Bone segments moved live, the face following in real time (:class:`LiveSurgery`).
+
+    Input: a model (the :class:`ModelReader`'s output). Outputs: 0 the post-operative
+    face (point arrays ``displacement``, ``displacement_total``, ``u``, ``v``; field
+    data ``surgery``: the mode, the model folder, the error bound, warnings), 1 the
+    moved skull (``surgical_segment``, ``displacement``). ``Osteotomies`` (a name of
+    :data:`OSTEOTOMY_CHOICES`) or ``PlanFile`` (its cuts) define the segments;
+    :meth:`SetMove` sets one component of a segment's move; with ``Exact`` the output
+    is the full surgery solve of the same moves (as ``facefem surgery``) instead of
+    the preview; :meth:`SavePlan` writes the moves as a plan file.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(nInputPorts=1, nOutputPorts=2, outputType="vtkPolyData")
+        self._cuts_name = "none"
+        self._plan_file: str | None = None
+        self._moves: dict[str, list[float]] = {}
+        self._exact = False
+        self._session = None
+        self._session_key = None
+        self.warnings: list[str] = []
+
+    def FillInputPortInformation(self, port: int, info: Any) -> int:  # noqa: N802
+        from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm
+
+        info.Set(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE(), "vtkDataObject")
+        return 1
+
+    def SetOsteotomies(self, name: str) -> None:  # noqa: N802 - VTK API
+        from ..errors import InputError
+
+        if name not in OSTEOTOMY_CHOICES:
+            raise InputError(f"Osteotomies must be one of {sorted(OSTEOTOMY_CHOICES)}, got "
+                             f"{name!r}")
+        self._set("_cuts_name", name)
+
+    def SetPlanFile(self, path: str | None) -> None:  # noqa: N802
+        self._set("_plan_file", path or None)
+
+    def SetMove(self, segment: str, component: str, value: float) -> None:  # noqa: N802
+        """One component (:data:`MOVE_COMPONENTS`) of a segment's move (mm or degrees)."""
+        i = MOVE_COMPONENTS.index(component)
+        move = self._moves.setdefault(segment, [0.0] * len(MOVE_COMPONENTS))
+        if move[i] != float(value):
+            move[i] = float(value)
+            self.Modified()
+
+    def SetExact(self, flag: bool) -> None:  # noqa: N802
+        self._set("_exact", bool(flag))
+
+    def session(self, folder: str):
+        """The live session of the model and cuts (unit fields computed once)."""
+        from ..surgery import LiveSurgery
+
+        cuts = self._plan_file or OSTEOTOMY_CHOICES[self._cuts_name]
+        key = (folder, self._plan_file, self._cuts_name)
+        if self._session is None or self._session_key != key:
+            self._session, self._session_key = LiveSurgery(folder, list(cuts) if isinstance(
+                cuts, tuple) else cuts), key
+        return self._session
+
+    def _apply_moves(self, live) -> None:
+        live.reset()
+        for seg, m in self._moves.items():
+            if not any(m):
+                continue
+            if seg not in live.segments:
+                self.warnings.append(f"FaceFEM live surgery: no segment {seg!r} with these "
+                                     f"osteotomies (segments: {', '.join(live.segments)}): its "
+                                     "sliders are ignored")
+                continue
+            live.set_move(seg, translation_mm=m[0:3], rotation_deg=m[3:6], hinge_deg=m[6])
+
+    def SavePlan(self, path: str, folder: str | None = None) -> str:  # noqa: N802
+        """Write the current moves (with the cuts) as a plan ``facefem surgery`` runs."""
+        from ..errors import InputError
+
+        folder = folder or (self._session_key[0] if self._session_key else None)
+        if folder is None:
+            raise InputError("FaceFEM live surgery: update the filter before saving its plan")
+        live = self.session(folder)
+        self._apply_moves(live)
+        return str(live.save_plan(path))
+
+    def request_data(self, request: Any, in_info: Any, out_info: Any) -> None:
+        from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData
+
+        from ..errors import InputError
+        from ..io import field_json, polydata_from_arrays, set_field_json
+        from .model import MODEL_FIELD
+
+        self.warnings = []
+        data = vtkDataObject.GetData(in_info[0], 0)
+        doc = field_json(data, MODEL_FIELD) if data is not None else None
+        if not isinstance(doc, dict) or "folder" not in doc:
+            raise InputError("FaceFEM live surgery: the input is not a FaceFEM model (open the "
+                             "model folder's model.facefem)")
+        folder = doc["folder"]
+        live = self.session(folder)
+        self._apply_moves(live)
+        face = live.model.face
+        if self._exact:
+            res = live.exact()
+            self.warnings += res.warnings
+            _set_outputs(out_info, res, face.uv, face.triangles, live.model.skull_segment, folder)
+            for port in (0, 1):
+                out = vtkPolyData.GetData(out_info, port)
+                info = field_json(out, "surgery") or {}
+                set_field_json(out, "surgery", {**info, "mode": "exact"})
+            return
+        pv = live.preview()
+        self.warnings += pv.warnings
+        d = pv.displacement
+        uv = face.require_uv()
+        face_out = polydata_from_arrays(pv.face_post, triangles=face.triangles, point_data={
+            "u": uv[:, 0].copy(), "v": uv[:, 1].copy(), "displacement": d,
+            "displacement_total": np.linalg.norm(d, axis=1)})
+        sk = live.skull
+        pts = sk.points.copy()
+        for sid, name in enumerate(sk.names):
+            m = sk.vertex_segment == sid
+            if m.any() and name in pv.transforms:
+                pts[m] = pv.transforms[name].apply(sk.points[m])
+        skull_out = polydata_from_arrays(pts, triangles=sk.triangles[sk.triangle_segment >= 0],
+                                         point_data={"surgical_segment":
+                                                     sk.vertex_segment.astype(np.int32),
+                                                     "displacement": pts - sk.points})
+        info = {"mode": "preview", "model": folder, "segments": list(live.segments),
+                "error_bound_mm": pv.error_bound_mm, "warnings": self.warnings,
+                "moves": {k: v for k, v in self._moves.items() if any(v)}}
+        for port, out in ((0, face_out), (1, skull_out)):
+            set_field_json(out, "surgery", info)
+            vtkPolyData.GetData(out_info, port).ShallowCopy(out)

@@ -91,6 +91,22 @@ e.AU12L = 1.0
 e.AU12R = 1.0
 Render(v)
 SaveScreenshot(d + "/smile.png", v, ImageResolution=[480, 560])
+Hide(e, v)
+s = FaceFEMlivesurgery(Input=r, Osteotomies="bsso")
+sd = Show(OutputPort(s, 0), v)
+ColorBy(sd, ("POINTS", "displacement_total"))
+lut2 = GetColorTransferFunction("displacement_total")
+lut2.RescaleTransferFunction(0.0, 5.0)
+sd.SetScalarBarVisibility(v, True)
+v.CameraPosition = [c[0] - 600.0, c[1], c[2]]  # the right profile (LPS: +x is left)
+v.CameraFocalPoint = c
+v.CameraViewUp = [0, 0, 1]
+ResetCamera(v)
+Render(v)
+SaveScreenshot(d + "/live_rest.png", v, ImageResolution=[480, 560])
+s.MandibleBodyTy = -5.0
+Render(v)
+SaveScreenshot(d + "/live_advanced.png", v, ImageResolution=[480, 560])
 print("RESULT" + json.dumps({"ok": True}))
 """
 
@@ -186,10 +202,16 @@ def test_screenshots_show_the_face_and_change_with_a_slider(model, tmp_path):
     assert 0.15 < face.mean() < 0.9  # the face fills the view, not a blank picture
     changed = np.linalg.norm(smile - rest, axis=2) > 30
     assert changed[face].mean() > 0.02  # the smile recolours the mouth region
+    # the live surgery: the 5 mm advancement recolours the chin in the profile view
+    before = np.asarray(Image.open(tmp_path / "live_rest.png").convert("RGB"), float)
+    after = np.asarray(Image.open(tmp_path / "live_advanced.png").convert("RGB"), float)
+    face = np.linalg.norm(before - background, axis=2) > 30
+    assert 0.1 < face.mean() < 0.9
+    assert (np.linalg.norm(after - before, axis=2) > 30)[face].mean() > 0.02
     keep = Path(os.environ.get("FACEFEM_SCREENSHOTS", ""))
     if keep.name:
         keep.mkdir(parents=True, exist_ok=True)
-        for n in ("rest.png", "smile.png"):
+        for n in ("rest.png", "smile.png", "live_rest.png", "live_advanced.png"):
             shutil.copy(tmp_path / n, keep / n)
 
 
@@ -309,3 +331,51 @@ def test_sliders_on_the_post_operative_face_add_the_pre_operative_fields(model, 
     lib = AULibrary.load(model / "au_library.fau")
     want = post + lib.named_fields()["AU12L"][: len(post)]
     np.testing.assert_allclose(_points(tmp_path / "post_smile.vtp"), want, atol=1e-5)
+
+
+LIVE = HEADER + """
+d = sys.argv[3]
+r = FaceFEMmodelreader(FileName=sys.argv[2])
+s = FaceFEMlivesurgery(Input=r, Osteotomies="bsso", MandibleBodyTy=-5.0)
+save(s, d + "/live_preview.vtp")
+out["info"] = json.loads(servermanager.Fetch(s).GetFieldData().GetAbstractArray("surgery")
+                         .GetValue(0))
+s.SaveAs = d + "/live_plan.toml"
+s.SavePlan()
+s.Exact = 1
+save(s, d + "/live_exact.vtp")
+s.Exact = 0
+s.MandibleBodyTy = 0.0
+s.MandibleBodyRx = 5.0
+save(s, d + "/live_rot_preview.vtp")
+s.Exact = 1
+save(s, d + "/live_rot_exact.vtp")
+s.Exact = 0
+s.ChinTy = -3.0  # no chin without a genioplasty: a warning, not a failure
+s.UpdatePipeline()
+print("RESULT" + json.dumps(out))
+"""
+
+
+def test_live_surgery_in_paraview_matches_facefem_surgery_and_saves_its_plan(model, tmp_path):
+    from pipeline.surgery import run_surgery
+
+    out = _run(LIVE, tmp_path, model / MANIFEST, tmp_path)
+    assert out["info"]["mode"] == "preview" and "mandible_body" in out["info"]["segments"]
+    ref = run_surgery(model, "mandibular_advancement_5mm", tmp_path / "ref", pictures=False)
+    want = ref["result"].face_post
+    # a translation is exact in the preview; Exact is the full solve: both as facefem surgery
+    np.testing.assert_allclose(_points(tmp_path / "live_preview.vtp"), want, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(_points(tmp_path / "live_exact.vtp"), want, atol=1e-9, rtol=0)
+    # the saved plan reproduces it on the command line
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "surgery", str(model),
+                           str(tmp_path / "live_plan.toml"), "-o", str(tmp_path / "cli"),
+                           "--no-library", "--no-pictures", "-q"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+    np.testing.assert_allclose(_points(tmp_path / "cli" / "face_post.vtp"), want, atol=1e-9,
+                               rtol=0)
+    # a 5 degree rotation: the preview within the stated 0.5 mm of the exact solve, not equal
+    diff = np.linalg.norm(_points(tmp_path / "live_rot_preview.vtp")
+                          - _points(tmp_path / "live_rot_exact.vtp"), axis=1).max()
+    assert 1e-4 < diff < 0.5
