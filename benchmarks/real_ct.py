@@ -3,8 +3,8 @@
 Run:  .venv/bin/python benchmarks/real_ct.py [--no-record]
 
 For ../shared/real_volumes/vhf_head (512 x 512 x 234 at 1 mm, vertex to shoulders) and
-headsq (64 x 64 x 93 at 3.2 x 3.2 x 1.5 mm) it runs ``facefem run`` (vhf_head with the
-hand-placed mouth corners of tests/data/vhf_head, its lips being closed) and prints every
+headsq (64 x 64 x 93 at 3.2 x 3.2 x 1.5 mm) it runs ``facefem run`` (every landmark
+automatic: vhf_head's closed lips give their corners from the vestibule's air) and prints every
 stage's time and the total against the issue's target of 120 s on this machine. The
 baseline measured in the same process is the range scan on the whole 512 x 512 grid
 (``RangeScanParameters(crop=False)``) against the default scan inside the body's box:
@@ -71,9 +71,8 @@ def main() -> None:
         f"ratio {t_fast / t_base:.2f}; largest range difference {diff:.2e} mm")
     out()
     with tempfile.TemporaryDirectory() as tmp:
-        corners = Path(tmp) / "corners.json"
-        corners.write_text(json.dumps({k: REF[k] for k in ("cheilion_l", "cheilion_r")}))
-        runs = {"vhf_head": (vhf, {"landmarks_path": corners}),
+        # every landmark automatic (the closed lips' corners from the vestibule's air)
+        runs = {"vhf_head": (vhf, {}),
                 "headsq": (SHARED / "headsq" / "quarter.nhdr", {"target_vertices": 4000})}
         for name, (path, kw) in runs.items():
             model = Path(tmp) / name

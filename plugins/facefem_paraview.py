@@ -47,6 +47,11 @@ It adds (in *Filters > FaceFEM* and *Sources > FaceFEM*):
   *SavePlan* write them as a plan ``facefem surgery`` runs. Output 0 the
   post-operative face, 1 the moved bone; the expression editor on output 0
   gives the post-operative expressions.
+- **FaceFEM post-operative model** (filter on the live surgery's output 0): the
+  exact solve of the current moves written by ``facefem surgery`` into
+  *OutputFolder* with the post-operative AU library (progress shown); its output
+  is that post-operative model, on which the expression editor composes the
+  exact post-operative expressions.
 - **FaceFEM expression** (source): a face composed from a model's AU
   library (``au_library.fau``): set *ActionUnits* (``12=0.8, 4=0.3``) and
   *Emotions* (``happiness=0.5``); the output carries the ``displacement``
@@ -88,6 +93,7 @@ from pipeline.algorithms.surgery import (  # noqa: E402
     OSTEOTOMY_CHOICES,
     LiveSurgeryFilter,
     ModelSurgerySource,
+    PostOpModelFilter,
 )
 from pipeline.facs import EMOTIONS, load_facs  # noqa: E402
 from pipeline.surgery import PLAN_PRESETS  # noqa: E402
@@ -605,3 +611,20 @@ def _live_surgery():
 
 
 FaceFEMLiveSurgery = _live_surgery()
+
+
+@smproxy.filter(name="FaceFEMPostOpModel", label="FaceFEM post-operative model")
+@smhint.xml(_MENU)
+@smproperty.input(name="Input", port_index=0)
+@smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+class FaceFEMPostOpModel(PostOpModelFilter):
+    @smproperty.stringvector(name="OutputFolder", default_values="")
+    @_doc("Where facefem surgery writes the exact solve, the plan and the post-operative "
+          "model folder (model/) with its AU library.")
+    @smdomain.filelist()
+    @smhint.xml("<UseDirectoryName/>")
+    def SetOutputFolder(self, path):  # noqa: N802
+        super().SetOutputFolder(path or None)
+
+    def RequestData(self, request, in_info, out_info):  # noqa: N802
+        return _shown(self, super().RequestData(request, in_info, out_info))

@@ -226,8 +226,11 @@ class ExpressionFilter(FaceFEMAlgorithm):
             else None
         doc = field_json(data, MODEL_FIELD) if data is not None else None
         surgery = field_json(data, "surgery") if data is not None else None
-        if isinstance(surgery, dict) and surgery.get("model"):
-            doc = {"folder": surgery["model"]}  # a post-operative face of FaceFEM surgery
+        if not (isinstance(doc, dict) and "folder" in doc) and isinstance(surgery, dict) \
+                and surgery.get("model"):
+            # a post-operative face of FaceFEM surgery: the pre-operative model's library
+            # (a model's own field wins: VTK may pass field data on from upstream)
+            doc = {"folder": surgery["model"]}
         if not isinstance(doc, dict) or "folder" not in doc:
             raise InputError("FaceFEM expression: the input is not a FaceFEM model (open the "
                              "model folder's model.facefem) and no LibraryFile is set")

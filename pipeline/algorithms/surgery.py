@@ -28,8 +28,8 @@ import numpy as np
 
 from ._vtk import FaceFEMAlgorithm
 
-__all__ = ["SurgerySimulator", "ModelSurgerySource", "LiveSurgeryFilter", "OSTEOTOMY_CHOICES",
-           "MOVE_COMPONENTS"]
+__all__ = ["SurgerySimulator", "ModelSurgerySource", "LiveSurgeryFilter", "PostOpModelFilter",
+           "OSTEOTOMY_CHOICES", "MOVE_COMPONENTS"]
 
 
 class SurgerySimulator(FaceFEMAlgorithm):
@@ -275,7 +275,8 @@ class LiveSurgeryFilter(FaceFEMAlgorithm):
             for port in (0, 1):
                 out = vtkPolyData.GetData(out_info, port)
                 info = field_json(out, "surgery") or {}
-                set_field_json(out, "surgery", {**info, "mode": "exact"})
+                set_field_json(out, "surgery", {**info, "mode": "exact",
+                                                "plan": live.plan_document()})
             return
         pv = live.preview()
         self.warnings += pv.warnings
@@ -295,8 +296,68 @@ class LiveSurgeryFilter(FaceFEMAlgorithm):
                                                      sk.vertex_segment.astype(np.int32),
                                                      "displacement": pts - sk.points})
         info = {"mode": "preview", "model": folder, "segments": list(live.segments),
+                "plan": live.plan_document(),
                 "error_bound_mm": pv.error_bound_mm, "warnings": self.warnings,
                 "moves": {k: v for k, v in self._moves.items() if any(v)}}
         for port, out in ((0, face_out), (1, skull_out)):
             set_field_json(out, "surgery", info)
             vtkPolyData.GetData(out_info, port).ShallowCopy(out)
+
+
+class PostOpModelFilter(FaceFEMAlgorithm):
+    """The post-operative model of a live surgery, with its own AU library (exact
+    post-operative expressions).
+
+    Input: the live surgery's post-operative face (output 0 of
+    :class:`LiveSurgeryFilter`: its field data ``surgery`` holds the model folder and the
+    plan of the current moves). ``OutputFolder``: where ``facefem surgery`` writes (the
+    plan file, tables, and the post-operative model folder ``model/`` with its AU
+    library). Output: that post-operative model, as :class:`ModelReader` gives it; the
+    expression editor on it composes the exact post-operative expressions. Progress
+    goes to ParaView's progress bar.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(nInputPorts=1, nOutputPorts=1, outputType="vtkMultiBlockDataSet")
+        self._out: str | None = None
+
+    def FillInputPortInformation(self, port: int, info: Any) -> int:  # noqa: N802
+        from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm
+
+        info.Set(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE(), "vtkPolyData")
+        return 1
+
+    def SetOutputFolder(self, path: str | None) -> None:  # noqa: N802 - VTK API
+        self._set("_out", path or None)
+
+    def request_data(self, request: Any, in_info: Any, out_info: Any) -> None:
+        from pathlib import Path
+
+        from vtkmodules.vtkCommonDataModel import vtkMultiBlockDataSet, vtkPolyData
+
+        from ..errors import InputError
+        from ..facs import run_au_library
+        from ..io import field_json
+        from ..surgery import parse_plan, run_surgery, write_plan
+        from .model import _model_blocks
+
+        if not self._out:
+            raise InputError("FaceFEM post-operative model: set OutputFolder")
+        data = vtkPolyData.GetData(in_info[0], 0)
+        doc = field_json(data, "surgery") if data is not None else None
+        if not isinstance(doc, dict) or not doc.get("model") or not doc.get("plan"):
+            raise InputError("FaceFEM post-operative model: the input is not the output of "
+                             "FaceFEM live surgery")
+        out = Path(self._out)
+        self.SetProgressText("surgery: the exact solve")
+        self.UpdateProgress(0.0)
+        plan = parse_plan(doc["plan"], source="live surgery")
+        run_surgery(doc["model"], plan, out, pictures=False)
+        write_plan(doc["plan"], out / "plan.toml")
+
+        def progress(fraction: float, message: str) -> None:
+            self.SetProgressText(f"post-operative AU library: {message}")
+            self.UpdateProgress(0.2 + 0.8 * fraction)
+
+        run_au_library(out / "model", progress=progress)
+        _model_blocks((out / "model").resolve(), vtkMultiBlockDataSet.GetData(out_info, 0))

@@ -379,3 +379,41 @@ def test_live_surgery_in_paraview_matches_facefem_surgery_and_saves_its_plan(mod
     diff = np.linalg.norm(_points(tmp_path / "live_rot_preview.vtp")
                           - _points(tmp_path / "live_rot_exact.vtp"), axis=1).max()
     assert 1e-4 < diff < 0.5
+
+
+POSTOP_EXACT = HEADER + """
+d = sys.argv[3]
+r = FaceFEMmodelreader(FileName=sys.argv[2])
+s = FaceFEMlivesurgery(Input=r, Osteotomies="bsso", MandibleBodyTy=-5.0)
+p = FaceFEMpostoperativemodel(Input=OutputPort(s, 0), OutputFolder=d + "/post")
+alg = p.GetClientSideObject()
+seen = []
+alg.AddObserver("ProgressEvent", lambda o, e: seen.append(o.GetProgress()))
+e = FaceFEMexpressioneditor(Input=p, AU12L=1.0)
+save(e, d + "/post_exact_smile.vtp")
+out["progress"] = seen
+print("RESULT" + json.dumps(out))
+"""
+
+
+def test_the_exact_post_operative_smile_is_the_post_operative_librarys(model, tmp_path):
+    out = _run(POSTOP_EXACT, tmp_path, model / MANIFEST, tmp_path)
+    assert len(out["progress"]) > 5 and out["progress"][-1] >= 0.99
+    post = tmp_path / "post"
+    assert (post / "plan.toml").is_file() and (post / "model" / "au_library.fau").is_file()
+    # the same on the command line: facefem surgery builds the post-operative library
+    cli = tmp_path / "cli"
+    for cmd in (["surgery", str(model), "mandibular_advancement_5mm", "-o", str(cli), "-q",
+                 "--no-pictures"],
+                ["express", str(cli / "model"), "--au", "12L=1", "-o", str(tmp_path / "x.vtp"),
+                 "-q"]):
+        proc = subprocess.run([sys.executable, "-m", "pipeline.cli", *cmd], capture_output=True,
+                              text=True)
+        assert proc.returncode == 0, proc.stderr
+    np.testing.assert_allclose(_points(tmp_path / "post_exact_smile.vtp"),
+                               _points(tmp_path / "x.vtp"), atol=1e-4)
+    # and it is not the live approximation: the post-operative fields differ from the
+    # pre-operative ones (the muscles moved with the mandible)
+    pre = AULibrary.load(model / "au_library.fau").named_fields()["AU12L"]
+    postf = AULibrary.load(post / "model" / "au_library.fau").named_fields()["AU12L"]
+    assert np.abs(postf - pre).max() > 1e-3
