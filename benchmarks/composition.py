@@ -36,32 +36,13 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import best_rate, record_section  # noqa: E402
+
 sys.path.insert(0, str(ROOT))
 
 from pipeline import facs as F  # noqa: E402
 from pipeline import muscles as M  # noqa: E402
-
-
-def best_rate(fn, *, min_time=1.0, repeats=5):
-    """Calls per second: best of ``repeats`` runs of at least ``min_time`` s each."""
-    fn()
-    n = 1
-    while True:
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        dt = time.perf_counter() - t
-        if dt > 0.1:
-            break
-        n *= 2
-    n = max(1, int(n * min_time / dt))
-    best = 0.0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = max(best, n / (time.perf_counter() - t))
-    return best
 
 
 def _stamped_build(model_dir):
@@ -259,19 +240,10 @@ def main():
         f"{comp['few_bound_per_s'] / comp['few_fast_per_s']:.2f}x",
     ]
     print("\n".join(lines))
-    results = ROOT / "benchmarks" / "RESULTS.md"
     head = "## Composition (muscles, FACS, AU library)"
     stamp = (f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, "
              f"{platform.processor() or platform.machine()}, numpy {np.__version__}")
-    section = f"{head}\n\n{stamp}\n\n```\n" + "\n".join(lines) + "\n```\n"
-    text = results.read_text() if results.exists() else "# Benchmark results\n\n"
-    if head in text:
-        start = text.index(head)
-        nxt = text.find("\n## ", start + len(head))
-        text = text[:start] + section + ("" if nxt < 0 else text[nxt + 1:])
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    results.write_text(text)
+    record_section(head, stamp, lines)
 
 
 if __name__ == "__main__":

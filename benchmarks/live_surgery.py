@@ -41,34 +41,15 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import best_rate, record_section  # noqa: E402
+
 sys.path.insert(0, str(ROOT))
 
 from pipeline import model as Mo  # noqa: E402
 from pipeline import surgery as S  # noqa: E402
 
 CUTS = ["lefort1", "bsso", {"preset": "genioplasty", "segment": "mandible_body"}]
-
-
-def best_rate(fn, *, min_time=0.5, repeats=3):
-    """Calls per second: best of ``repeats`` runs of at least ``min_time`` s each."""
-    fn()
-    n = 1
-    while True:
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        dt = time.perf_counter() - t
-        if dt > 0.1:
-            break
-        n *= 2
-    n = max(1, int(n * min_time / dt))
-    best = 0.0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = max(best, n / (time.perf_counter() - t))
-    return best
 
 
 def best_time(fn, repeats=3):
@@ -226,19 +207,10 @@ def main():
     load1 = os.getloadavg()[0]
     lines.append(f"load average (1 min) at start {load0:.1f}, at end {load1:.1f} (2 shared cores)")
     print("\n".join(lines))
-    results = ROOT / "benchmarks" / "RESULTS.md"
     head_line = "## Live surgery (unit move fields)"
     stamp = (f"`benchmarks/live_surgery.py`, {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M}"
              f" UTC, {platform.processor() or platform.machine()}, numpy {np.__version__}")
-    section = f"{head_line}\n\n{stamp}\n\n```\n" + "\n".join(lines) + "\n```\n"
-    text = results.read_text() if results.exists() else "# Benchmark results\n\n"
-    if head_line in text:
-        start = text.index(head_line)
-        nxt = text.find("\n## ", start + len(head_line))
-        text = text[:start] + section + ("" if nxt < 0 else text[nxt + 1:])
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    results.write_text(text)
+    record_section(head_line, stamp, lines)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,9 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import record_section  # noqa: E402
+
 PLUGIN = ROOT / "plugins" / "facefem_paraview.py"
 SHIM = ROOT / "plugins" / "pv511_shim"
 
@@ -135,19 +138,10 @@ def main() -> None:
         f"{r['segment_ms'] / r['segment_bound_ms']:.1f}x",
     ]
     print("\n".join(out))
-    results = ROOT / "benchmarks" / "RESULTS.md"
     head = "## ParaView sliders (expression editor, live surgery)"
     stamp = (f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, "
              f"{platform.processor() or platform.machine()}, pvpython")
-    section = f"{head}\n\n{stamp}\n\n```\n" + "\n".join(out) + "\n```\n"
-    text = results.read_text() if results.exists() else "# Benchmark results\n\n"
-    if head in text:
-        start = text.index(head)
-        nxt = text.find("\n## ", start + len(head))
-        text = text[:start] + section + ("" if nxt < 0 else text[nxt + 1:])
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    results.write_text(text)
+    record_section(head, stamp, out)
     tmp.cleanup()
 
 

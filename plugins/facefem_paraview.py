@@ -380,31 +380,8 @@ def _expression_editor():
         name="ExpressionFile", command="SetA_ExpressionFile", default_values="")(
         _renamed(SetExpressionFile, "SetA_ExpressionFile"))
 
-    def SetSaveAs(self, path):  # noqa: N802
-        self._save_as = path or ""
-
-    attrs["SetB_SaveAs"] = smproperty.stringvector(
-        name="SaveAs", command="SetB_SaveAs", default_values="")(
-        _doc("Where SaveExpression writes the weights (.json or .toml).")(
-            _renamed(SetSaveAs, "SetB_SaveAs")))
-
-    def SaveNow(self):  # noqa: N802
-        from pipeline.errors import FaceFEMError
-
-        try:
-            if not getattr(self, "_save_as", ""):
-                raise FaceFEMError("set SaveAs to the expression file to write")
-            self.SaveExpression(self._save_as)
-        except FaceFEMError as exc:
-            from vtkmodules.vtkCommonCore import vtkOutputWindow
-
-            vtkOutputWindow.GetInstance().DisplayErrorText(f"FaceFEM: {exc}\n")
-
-    attrs["SaveNow"] = SaveNow
-    attrs["SetC_Save"] = smproperty.xml(
-        '<Property name="SaveExpression" command="SaveNow" panel_widget="command_button">'
-        "<Documentation>Write the current weights to SaveAs.</Documentation></Property>")(
-        _renamed(lambda self: None, "SetC_Save"))
+    attrs.update(_save_button("B", "SaveExpression", "SaveExpression",
+                              "the weights (.json or .toml)", "the expression file"))
     groups = []
     for group in [g for g, _ in REGIONS] + ["Other", "Emotions"]:
         props = [prop for g, _, prop, _ in rows if g == group]
@@ -414,8 +391,49 @@ def _expression_editor():
                           + "</PropertyGroup>")
     attrs["zzGroups"] = smproperty.xml("".join(groups))(_renamed(lambda self: None, "zzGroups"))
 
-    def RequestData(self, request, in_info, out_info):  # noqa: N802
-        ok = _shown(self, ExpressionFilter.RequestData(self, request, in_info, out_info))
+    attrs["RequestData"] = _request_with_warnings(ExpressionFilter)
+    cls = type("FaceFEMExpressionEditor", (ExpressionFilter,), attrs)
+    cls = smdomain.datatype(dataTypes=["vtkMultiBlockDataSet", "vtkPolyData"],
+                            composite_data_supported=True)(cls)
+    cls = smproperty.input(name="Input", port_index=0)(cls)
+    cls = smhint.xml(_MENU)(cls)
+    return smproxy.filter(name="FaceFEMExpressionEditor", label="FaceFEM expression editor")(cls)
+
+
+def _save_button(letter, label, method, what, target):
+    """A *SaveAs* path property and a *label* button that calls ``self.method(path)``;
+    a FaceFEM error goes to the output window (a button has no caller to raise to)."""
+    def set_save_as(self, path):
+        self._save_as = path or ""
+
+    def save_now(self):
+        from pipeline.errors import FaceFEMError
+
+        try:
+            if not getattr(self, "_save_as", ""):
+                raise FaceFEMError(f"set SaveAs to {target} to write")
+            getattr(self, method)(self._save_as)
+        except FaceFEMError as exc:
+            from vtkmodules.vtkCommonCore import vtkOutputWindow
+
+            vtkOutputWindow.GetInstance().DisplayErrorText(f"FaceFEM: {exc}\n")
+
+    command = f"Set{letter}_SaveAs"
+    return {
+        command: smproperty.stringvector(name="SaveAs", command=command, default_values="")(
+            _doc(f"Where {label} writes {what}.")(_renamed(set_save_as, command))),
+        f"{label}Now": save_now,
+        f"Set{letter}z_Save": smproperty.xml(
+            f'<Property name="{label}" command="{label}Now" panel_widget="command_button">'
+            f"<Documentation>Write {what} to SaveAs.</Documentation></Property>")(
+            _renamed(lambda self: None, f"Set{letter}z_Save")),
+    }
+
+
+def _request_with_warnings(base):
+    """``RequestData`` of ``base`` with its ``warnings`` shown in the output window."""
+    def request_data(self, request, in_info, out_info):
+        ok = _shown(self, base.RequestData(self, request, in_info, out_info))
         if ok and self.warnings:
             from vtkmodules.vtkCommonCore import vtkOutputWindow
 
@@ -423,13 +441,7 @@ def _expression_editor():
                 vtkOutputWindow.GetInstance().DisplayWarningText(w + "\n")
         return ok
 
-    attrs["RequestData"] = RequestData
-    cls = type("FaceFEMExpressionEditor", (ExpressionFilter,), attrs)
-    cls = smdomain.datatype(dataTypes=["vtkMultiBlockDataSet", "vtkPolyData"],
-                            composite_data_supported=True)(cls)
-    cls = smproperty.input(name="Input", port_index=0)(cls)
-    cls = smhint.xml(_MENU)(cls)
-    return smproxy.filter(name="FaceFEMExpressionEditor", label="FaceFEM expression editor")(cls)
+    return _renamed(request_data, "RequestData")
 
 
 def _weight_setter(key):
@@ -564,43 +576,11 @@ def _live_surgery():
     attrs["SetC_Exact"] = smproperty.intvector(name="Exact", command="SetC_Exact",
                                                default_values=0)(fn)
 
-    def SetSaveAs(self, path):  # noqa: N802
-        self._save_as = path or ""
-
-    attrs["SetD_SaveAs"] = smproperty.stringvector(
-        name="SaveAs", command="SetD_SaveAs", default_values="")(
-        _doc("Where SavePlan writes the moves (.toml or .json).")(
-            _renamed(SetSaveAs, "SetD_SaveAs")))
-
-    def SavePlanNow(self):  # noqa: N802
-        from pipeline.errors import FaceFEMError
-
-        try:
-            if not getattr(self, "_save_as", ""):
-                raise FaceFEMError("set SaveAs to the plan file to write")
-            self.SavePlan(self._save_as)
-        except FaceFEMError as exc:
-            from vtkmodules.vtkCommonCore import vtkOutputWindow
-
-            vtkOutputWindow.GetInstance().DisplayErrorText(f"FaceFEM: {exc}\n")
-
-    attrs["SavePlanNow"] = SavePlanNow
-    attrs["SetE_Save"] = smproperty.xml(
-        '<Property name="SavePlan" command="SavePlanNow" panel_widget="command_button">'
-        "<Documentation>Write the current moves, with the cuts, as a plan file.</Documentation>"
-        "</Property>")(_renamed(lambda self: None, "SetE_Save"))
+    attrs.update(_save_button("D", "SavePlan", "SavePlan",
+                              "the moves, with the cuts (.toml or .json)", "the plan file"))
     attrs["zzGroups"] = smproperty.xml("".join(groups))(_renamed(lambda self: None, "zzGroups"))
 
-    def RequestData(self, request, in_info, out_info):  # noqa: N802
-        ok = _shown(self, LiveSurgeryFilter.RequestData(self, request, in_info, out_info))
-        if ok and self.warnings:
-            from vtkmodules.vtkCommonCore import vtkOutputWindow
-
-            for w in self.warnings:
-                vtkOutputWindow.GetInstance().DisplayWarningText(w + "\n")
-        return ok
-
-    attrs["RequestData"] = RequestData
+    attrs["RequestData"] = _request_with_warnings(LiveSurgeryFilter)
     cls = type("FaceFEMLiveSurgery", (LiveSurgeryFilter,), attrs)
     cls = smdomain.datatype(dataTypes=["vtkMultiBlockDataSet"], composite_data_supported=True)(cls)
     cls = smproperty.input(name="Input", port_index=0)(cls)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support.paraview import HEADER, run_script
 
 from pipeline.facs import AULibrary, read_expression_file
 from pipeline.io import polydata_to_arrays, read_vtp
@@ -27,23 +28,6 @@ from tests.conftest import require
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
-PLUGIN = ROOT / "plugins" / "facefem_paraview.py"
-SHIM = ROOT / "plugins" / "pv511_shim"
-
-HEADER = """
-import json, sys
-from paraview.simple import *
-from paraview import servermanager
-from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
-LoadPlugin(sys.argv[1], ns=globals())
-out = {}
-
-def save(proxy, path):
-    w = vtkXMLPolyDataWriter()
-    w.SetFileName(path)
-    w.SetInputData(servermanager.Fetch(proxy))
-    w.Write()
-"""
 
 EDITOR = HEADER + """
 d = sys.argv[3]
@@ -111,28 +95,8 @@ print("RESULT" + json.dumps({"ok": True}))
 """
 
 
-def _pvpython():
-    exe = shutil.which("pvpython")
-    require("ParaView 5.11 (pvpython; Debian package paraview)", exe is not None)
-    return exe
-
-
 def _run(script, tmp_path, *args, xvfb=False):
-    exe = _pvpython()
-    path = tmp_path / "script.py"
-    path.write_text(script)
-    env = {**os.environ, "PYTHONPATH": str(SHIM)}
-    cmd = [exe, "--force-offscreen-rendering", str(path), str(PLUGIN), *map(str, args)]
-    if xvfb:
-        xr = shutil.which("xvfb-run")
-        require("xvfb-run (Debian package xvfb) for ParaView's rendering", xr is not None)
-        cmd = [xr, "-a", exe, str(path), str(PLUGIN), *map(str, args)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
-    text = proc.stdout + proc.stderr
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")]
-    assert proc.returncode == 0 and lines, text
-    assert "ERR|" not in text, text
-    return json.loads(lines[0][len("RESULT"):])
+    return run_script(script, tmp_path, *args, xvfb=xvfb)[0]
 
 
 @pytest.fixture(scope="module")

@@ -7,37 +7,14 @@ run prints one ``RESULT{json}`` line with what the proxies themselves report.
 """
 
 import json
-import os
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-from tests.conftest import require
+from support.paraview import HEADER, run_script
 
 ROOT = Path(__file__).resolve().parents[2]
-PLUGIN = ROOT / "plugins" / "facefem_paraview.py"
-SHIM = ROOT / "plugins" / "pv511_shim"
-
-# The plugin's outputs are written with VTK's own XML writers, not through
-# pipeline.io, so that the comparison does not rest on FaceFEM code in pvpython.
-HEADER = """
-import json, sys
-from paraview.simple import *
-from paraview import servermanager
-from vtkmodules.vtkIOXML import vtkXMLImageDataWriter, vtkXMLPolyDataWriter
-LoadPlugin(sys.argv[1], ns=globals())
-out = {}
-
-def save(proxy, path, port=0):
-    data = servermanager.Fetch(proxy, idx=port)
-    w = vtkXMLPolyDataWriter() if data.IsA("vtkPolyData") else vtkXMLImageDataWriter()
-    w.SetFileName(path)
-    w.SetInputData(data)
-    w.Write()
-"""
 
 READER_AND_EXPRESSION = HEADER + """
 r = FaceFEMvolumereader(FileName=sys.argv[2])
@@ -100,24 +77,10 @@ print("RESULT" + json.dumps(out))
 """
 
 
-def _pvpython():
-    exe = shutil.which("pvpython")
-    require("ParaView 5.11 (pvpython; Debian package paraview)", exe is not None)
-    return exe
-
-
 def _run(script, tmp_path, *args):
-    """Run ``script`` in pvpython with ``PLUGIN`` and ``args``; its RESULT dict and stderr."""
-    exe = _pvpython()
-    path = tmp_path / "script.py"
-    path.write_text(script)
-    env = {**os.environ, "PYTHONPATH": str(SHIM)}
-    proc = subprocess.run([exe, "--force-offscreen-rendering", str(path), str(PLUGIN),
-                           *map(str, args)], capture_output=True, text=True, timeout=600,
-                          env=env)
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")]
-    assert proc.returncode == 0 and lines, proc.stdout + proc.stderr
-    return json.loads(lines[0][len("RESULT"):]), proc.stderr
+    """Run ``script`` in pvpython with the plugin and ``args``; its RESULT dict and stderr
+    (its bad-input script expects FaceFEM's error lines)."""
+    return run_script(script, tmp_path, *args, allow_errors=True)
 
 
 @pytest.fixture(scope="module")
