@@ -381,3 +381,45 @@ def test_the_exact_post_operative_smile_is_the_post_operative_librarys(model, tm
     pre = AULibrary.load(model / "au_library.fau").named_fields()["AU12L"]
     postf = AULibrary.load(post / "model" / "au_library.fau").named_fields()["AU12L"]
     assert np.abs(postf - pre).max() > 1e-3
+
+
+BAD = HEADER + """
+d = sys.argv[2]
+r = FaceFEMmodelreader(FileName=d + "/not_a_model")
+r.UpdatePipeline()
+out["reader_blocks"] = r.GetDataInformation().GetNumberOfPoints()
+r2 = FaceFEMmodelreader(FileName=d + "/no_library/model.facefem")
+e = FaceFEMexpressioneditor(Input=r2, AU12L=1.0)
+e.UpdatePipeline()
+out["editor_points"] = e.GetDataInformation().GetNumberOfPoints()
+r3 = FaceFEMmodelreader(FileName=sys.argv[3])
+s = FaceFEMlivesurgery(Input=r3, PlanFile=d + "/bad_plan.toml")
+s.UpdatePipeline()
+out["plan_points"] = s.GetDataInformation().GetNumberOfPoints()
+s2 = FaceFEMlivesurgery(Input=r3, Osteotomies="none", MandibleRx=9.0)
+s2.UpdatePipeline()
+out["far_points"] = s2.GetDataInformation().GetNumberOfPoints()
+print("RESULT" + json.dumps(out))
+"""
+
+
+def test_bad_input_in_paraview_is_one_clear_line_and_writes_nothing(model, tmp_path):
+    (tmp_path / "not_a_model").mkdir()
+    bare = tmp_path / "no_library"
+    shutil.copytree(model, bare, ignore=shutil.ignore_patterns("au_library.*", "emotions"))
+    (tmp_path / "bad_plan.toml").write_text(
+        'name = "bad"\nosteotomies = ["lefort1"]\n\n[[move]]\nsegment = "maxila"\n'
+        "translation_mm = [0.0, -3.0, 0.0]\n")
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    out, err = run_script(BAD, tmp_path, tmp_path, model / MANIFEST, allow_errors=True)
+    assert "Traceback" not in err
+    assert f"{tmp_path / 'not_a_model'} is not a FaceFEM model folder" in err
+    assert out["reader_blocks"] == 0
+    assert "has no AU library (au_library.fau): build it with facefem library MODEL" in err
+    assert out["editor_points"] == 0
+    assert "maxila" in err and "maxilla" in err  # the unknown segment, and the suggestion
+    assert out["plan_points"] == 0
+    # beyond the linear range: a warning suggesting Exact; the preview is still shown
+    assert "beyond the preview's linear range" in err and "exact" in err
+    assert out["far_points"] > 0
+    assert {p.name for p in tmp_path.rglob("*")} - set(before) == {"script.py"}  # nothing else
