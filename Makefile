@@ -7,10 +7,11 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.facefem-installed
 DEMO   ?= demo_output
 # Debian packages the tests need (installed when run as root): EGL for offscreen pictures,
-# ParaView 5.11 with the numpy/scipy/scikit-image its Python uses, for the plugin test;
+# ParaView 5.11 with the numpy/scipy/scikit-image/pydicom its Python uses, for the plugin test;
 # xvfb for ParaView's rendering and GUI (it has no EGL).
 DEMO_PACKAGES := libegl1 libgomp1
-TEST_PACKAGES := $(DEMO_PACKAGES) paraview python3-scipy python3-skimage python3-pytest xvfb xauth
+TEST_PACKAGES := $(DEMO_PACKAGES) paraview python3-scipy python3-skimage python3-pytest python3-pydicom \
+                 xvfb xauth
 
 .PHONY: demo test venv demo-deps test-deps benchmarks clean
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DicomSeriesError, FormatError, InputError, VolumeReadError
+from ..errors import DicomSeriesError, FormatError, InputError, ReadError, VolumeReadError
 from ._regularize import default_max_gap, regular_grid, regularization_record, resample_slices
 from ._volume import Volume
 
@@ -78,7 +78,7 @@ def read_dicom_series(
         or unevenly spaced slices without ``regularize`` (the message names
         ``--regularize-slices``); with it, a gap wider than ``max_gap_mm``.
     """
-    import pydicom
+    pydicom = _pydicom()
     from pydicom.errors import InvalidDicomError
 
     if not isinstance(regularize, bool | np.bool_):
@@ -238,7 +238,7 @@ def write_dicom_series(
     fit, else rescaled. ``extra_tags`` (keyword -> value) are added to every
     slice, e.g. to build test data carrying patient tags.
     """
-    import pydicom
+    pydicom = _pydicom()
     from pydicom.dataset import FileDataset, FileMetaDataset
     from pydicom.uid import CTImageStorage, ExplicitVRLittleEndian, generate_uid
 
@@ -293,6 +293,17 @@ def write_dicom_series(
         ds.save_as(path, enforce_file_format=True) if _pydicom_v3(pydicom) else ds.save_as(path)
         paths.append(path)
     return paths
+
+
+def _pydicom():
+    """pydicom, or a ReadError saying how to install it (ParaView's own Python has none)."""
+    try:
+        import pydicom
+    except ImportError:
+        raise ReadError("reading or writing DICOM needs the Python package pydicom: pip install "
+                        "pydicom (for ParaView's Python on Debian: apt install python3-pydicom)"
+                        ) from None
+    return pydicom
 
 
 def _pydicom_v3(pydicom) -> bool:

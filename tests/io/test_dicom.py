@@ -384,3 +384,17 @@ def test_info_without_the_flag_exits_2_with_one_line_naming_it(series):
     assert len(lines) == 1, proc.stderr
     assert "1 missing slice" in lines[0] and "--regularize-slices" in lines[0]
     assert "Traceback" not in proc.stderr
+
+
+def test_without_pydicom_the_error_says_how_to_install_it(tmp_path, monkeypatch):
+    import sys
+
+    from pipeline.errors import ReadError
+    from pipeline.io import read_dicom_series
+
+    (tmp_path / "slice.dcm").write_bytes(b"\0" * 200)
+    monkeypatch.setitem(sys.modules, "pydicom", None)  # as in ParaView's own Python
+    with pytest.raises(ReadError, match=r"needs the Python package pydicom: pip install pydicom "
+                                        r"\(for ParaView's Python on Debian: apt install "
+                                        r"python3-pydicom\)"):
+        read_dicom_series(tmp_path)

@@ -423,3 +423,29 @@ def test_bad_input_in_paraview_is_one_clear_line_and_writes_nothing(model, tmp_p
     assert "beyond the preview's linear range" in err and "exact" in err
     assert out["far_points"] > 0
     assert {p.name for p in tmp_path.rglob("*")} - set(before) == {"script.py"}  # nothing else
+
+
+DICOM = HEADER + """
+r = FaceFEMvolumereader(FileName=sys.argv[2])
+r.UpdatePipeline()
+di = r.GetDataInformation()
+out["extent"] = list(di.GetExtent())
+out["bounds"] = list(di.GetBounds())
+md = servermanager.Fetch(r).GetFieldData().GetAbstractArray("facefem_metadata")
+out["metadata"] = md.GetValue(0) if md is not None else ""
+print("RESULT" + json.dumps(out))
+"""
+
+
+def test_the_volume_reader_opens_a_dicom_folder_without_identity_tags(tmp_path):
+    from pipeline.io import read_volume
+    from tests.conftest import SHARED
+
+    vhf = SHARED / "real_volumes" / "vhf_head"
+    require(f"the real DICOM head CT at {vhf}", vhf.is_dir())
+    out = _run(DICOM, tmp_path, vhf)
+    vol = read_volume(vhf)
+    nz, ny, nx = vol.array.shape
+    assert out["extent"] == [0, nx - 1, 0, ny - 1, 0, nz - 1]
+    for tag in ("Eve", "000-000-001", "20050101"):  # vhf_head's placeholder identity
+        assert tag not in out["metadata"]
