@@ -58,19 +58,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import FormatError, InputError, OutputError, ReadError
-from ..geometry import RigidTransform
+from ..geometry import RigidTransform, cuts_from_specs, resolve_point, suggest
 from ..io import write_text_atomic
 from ..model import JawHinge
-from ._segments import (
-    SkullSegments,
-    cut_skull,
-    cuts_from_specs,
-    load_cut_presets,
-    preset_cuts,
-    reference_points,
-    resolve_point,
-    suggest,
-)
+from ._segments import SkullSegments, cut_skull, load_cut_presets, preset_cuts, reference_points
 
 __all__ = ["Move", "SurgeryPlan", "RealisedPlan", "parse_plan", "load_plan", "realise_plan",
            "place_moves", "plan_text", "write_plan", "PLAN_PRESETS", "LIMITS"]

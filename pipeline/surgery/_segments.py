@@ -35,21 +35,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import (
-    Cut,
-    HalfSpace,
-    cut_from_spec,
-    cuts_from_specs,
-    resolve_direction,
-    resolve_point,
-    suggest,
-)
+from ..geometry import Cut, cut_from_spec, suggest
 
-_cut_from_spec = cut_from_spec  # the name the surgery plans and earlier code use
-
-__all__ = ["HalfSpace", "Cut", "SkullSegments", "cut_skull", "reference_points",
-           "resolve_point", "resolve_direction", "load_cut_presets", "preset_cuts",
-           "segment_labels", "BASE_SEGMENTS", "BONY_LANDMARKS", "suggest", "cuts_from_specs"]
+__all__ = ["SkullSegments", "cut_skull", "reference_points", "load_cut_presets", "preset_cuts",
+           "segment_labels", "BASE_SEGMENTS", "BONY_LANDMARKS"]
 
 #: Base segments of skull.vtp's point array ``segment``.
 BASE_SEGMENTS = {0: "skull", 1: "mandible"}

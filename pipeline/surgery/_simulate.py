@@ -630,7 +630,7 @@ def expression_displacement(solver: FaceSolver, face_points, muscles: Mapping[st
     f = np.zeros_like(pts)
     for name, w in activations.items():
         if name not in muscles:
-            from ._segments import suggest
+            from ..geometry import suggest
 
             raise InputError(f"unknown muscle {name!r}{suggest(name, list(muscles))}")
         f += float(w) * muscle_forces(muscles[name], surf)

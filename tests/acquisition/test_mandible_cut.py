@@ -21,10 +21,9 @@ from pipeline.acquisition import (
     skull_surface,
 )
 from pipeline.errors import FormatError, GeometryError, InputError, VolumeReadError
-from pipeline.geometry import Cut, HalfSpace
+from pipeline.geometry import Cut, HalfSpace, cuts_from_specs
 from pipeline.io import Volume
 from pipeline.surgery import cut_skull, load_plan
-from pipeline.surgery._segments import cuts_from_specs
 
 # the jaw region tests/surgery/test_headsq.py cuts by hand in the surgery plan: below the
 # occlusal level (3 mm above the stomion) and in front of the spine (45 mm behind it)
