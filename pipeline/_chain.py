@@ -77,7 +77,6 @@ def run_pipeline(
         table of the emotions (``expressions``).
     """
     from .acquisition import acquire
-    from .facs import run_au_library
     from .io import write_text_atomic
     from .tissue import run_tissue
 
@@ -106,10 +105,10 @@ def run_pipeline(
     counts = tissue["summary"]["counts"]
     timing["tissue"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    lib = run_au_library(out, facs_files=facs_files, progress=scaled(progress, 0.5, 0.95))
+    lib, seconds = library_stage(out, facs_files=facs_files,
+                                 progress=scaled(progress, 0.5, 0.95))
     warnings += [f"AU library: {w}" for w in lib.meta.get("warnings", [])]
-    timing["au_library"] = time.perf_counter() - t
+    timing.update(seconds)
 
     if pictures:
         t = time.perf_counter()
@@ -145,6 +144,46 @@ def run_pipeline(
     summary["model_dir"] = str(out)  # for the caller (the CLI prints it), not in run.json
     summary["expressions"] = expressions
     return summary
+
+
+def library_stage(model_dir: str | os.PathLike, *, facs_files: Sequence[str | os.PathLike] = (),
+                  progress: Progress | None = None):
+    """The AU library and the surgery basis of a model folder, on one factorisation.
+
+    Returns
+    -------
+    library : pipeline.facs.AULibrary
+        Its ``meta["warnings"]`` end with the surgery basis's notes.
+    seconds : dict
+        ``au_library`` and ``surgery_basis``.
+    """
+    from .errors import InputError
+    from .facs import run_au_library
+    from .model import FaceSolver, read_model
+    from .surgery import write_model_basis
+
+    d = Path(model_dir)
+    t = time.perf_counter()
+    report(progress, 0.0, "reading the model")
+    model = read_model(d)
+    if model.skull is None or model.tissue is None:
+        raise InputError("the AU library needs a head model with a skull and soft tissue")
+    report(progress, 0.02, "assembling and factorising the face FEM")
+    solver = FaceSolver(model.face, model.tissue)
+    lib = run_au_library(d, facs_files=facs_files, model=model, solver=solver,
+                         progress=scaled(progress, 0.1, 0.9))
+    seconds = {"au_library": time.perf_counter() - t}
+    t = time.perf_counter()
+    report(progress, 0.9, "surgery basis (exact post-operative faces of the preset cuts)")
+    try:
+        _, notes = write_model_basis(model, d, solver=solver)
+    except InputError as e:
+        notes = [f"no surgery basis ({e}): surgery plans factorise the face FEM"]
+    write_manifest(d)
+    lib.meta.setdefault("warnings", []).extend(notes)
+    seconds["surgery_basis"] = time.perf_counter() - t
+    report(progress, 1.0, "AU library and surgery basis written")
+    return lib, seconds
 
 
 def _face_skull_picture(face, skull, path) -> None:

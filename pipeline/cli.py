@@ -187,14 +187,15 @@ def _cmd_tissue(args: argparse.Namespace) -> int:
 
 
 def _cmd_library(args: argparse.Namespace) -> int:
+    from ._chain import library_stage
     from ._progress import progress_bar
-    from .facs import load_facs, run_au_library
+    from .facs import load_facs
     from .model import model_folder_of
 
     model_folder_of(args.model)  # a wrong model or FACS file stops before the work
     load_facs(*args.facs)
     with progress_bar("AU library", enabled=not args.quiet) as progress:
-        lib = run_au_library(args.model, facs_files=tuple(args.facs), progress=progress)
+        lib, _ = library_stage(args.model, facs_files=tuple(args.facs), progress=progress)
     _print_warnings(lib.meta.get("warnings", []))
     if not args.quiet:
         print(f"{len(lib.names)} fields on {lib.n_vertices} render vertices in {args.model}/")

@@ -64,6 +64,16 @@ class HeadFrame:
         """(N, 3) world points of local coordinates (lateral, anterior, superior)."""
         return np.asarray(local, float).reshape(-1, 3) @ self.matrix + self.origin
 
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> HeadFrame:
+        """The frame of :meth:`to_dict` (a cached detection)."""
+        return cls(origin=np.asarray(doc["origin"], float),
+                   lateral=np.asarray(doc["lateral"], float),
+                   anterior=np.asarray(doc["anterior"], float),
+                   superior=np.asarray(doc["superior"], float),
+                   symmetry_rms=float(doc.get("symmetry_rms_mm", 0.0)),
+                   superior_from=str(doc.get("superior_from", "")))
+
     def to_dict(self) -> dict[str, Any]:
         return {"origin": self.origin.tolist(), "lateral": self.lateral.tolist(),
                 "anterior": self.anterior.tolist(), "superior": self.superior.tolist(),

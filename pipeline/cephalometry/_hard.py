@@ -110,6 +110,13 @@ class HardLandmarks:
     given: set[str] = field(default_factory=set)
     notes: list[str] = field(default_factory=list)
 
+    @classmethod
+    def from_dict(cls, doc: Mapping[str, Any]) -> HardLandmarks:
+        """The landmarks of :meth:`to_dict` (a cached detection; notes are not kept)."""
+        return cls(points={k: np.asarray(v, float) for k, v in doc["points"].items()},
+                   missing=dict(doc["missing"]), frame=HeadFrame.from_dict(doc["frame"]),
+                   given=set(doc.get("given", ())))
+
     def to_dict(self) -> dict[str, Any]:
         return {"points": {k: self.points[k].tolist() for k in HARD_LANDMARKS if k in self.points},
                 "missing": {k: self.missing[k] for k in HARD_LANDMARKS if k in self.missing},

@@ -173,7 +173,9 @@ def read_model_with_library(folder: str | os.PathLike) -> HeadModel:
 def run_au_library(model_dir: str | os.PathLike, *,
                    landmarks: Mapping[str, Any] | None = None,
                    facs_files: Sequence[str | os.PathLike] = (), level: int = 2,
-                   nodal: bool = False, progress: Progress | None = None) -> AULibrary:
+                   nodal: bool = False, model: HeadModel | None = None,
+                   solver: FaceSolver | None = None,
+                   progress: Progress | None = None) -> AULibrary:
     """The AU-library stage on a model folder: read, place the muscles, build, write.
 
     The folder needs ``face.vtp`` (with the tissue maps), ``skull.vtp`` and
@@ -183,14 +185,17 @@ def run_au_library(model_dir: str | os.PathLike, *,
     given). The jaw part of AUs 25-27 needs a mandible segment and a condylar
     axis (``condylar_axis.json`` or ``truth.json`` in the folder). With
     ``nodal`` the library keeps the FEM DOF vectors and ``au_library.fau``
-    stores them (float32); by default it holds the render fields only.
+    stores them (float32); by default it holds the render fields only. ``model`` (the
+    folder's, already read) and ``solver`` (its face's factorisation) are reused when
+    given.
     """
     d = Path(model_dir)
     report(progress, 0.0, "reading the model")
-    model = read_model(d)
+    if model is None:
+        model = read_model(d)
     lib, placed, fields, bones = model_au_library(
         model, landmarks=landmarks, facs_files=facs_files, level=level, nodal=nodal,
-        progress=scaled(progress, 0.05, 0.85))
+        solver=solver, progress=scaled(progress, 0.05, 0.85))
     write_au_outputs(d, lib, placed, model.face, bones, fields,
                      progress=scaled(progress, 0.85, 1.0))
     return lib

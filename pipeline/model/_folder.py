@@ -14,6 +14,8 @@ A model folder (``facefem run -o MODEL``) holds:
 ``condylar_axis.json`` the jaw's hinge ``{"left": [..], "right": [..]}``
 ``truth.json``         a phantom's ground truth (its condylar axis is used)
 ``au_library.fau``     the action-unit library (memory-mappable)
+``surgery_basis.npz``  exact unit solves of the preset osteotomies' segments
+                       (:mod:`pipeline.surgery._basis`; a cache of the springs)
 =====================  =========================================================
 
 plus what the stages write for people to look at (pictures, previews, JSON
@@ -61,6 +63,7 @@ FILES = {
     "condylar_axis": "condylar_axis.json",
     "truth": "truth.json",
     "au_library": "au_library.fau",
+    "surgery_basis": "surgery_basis.npz",
     "labels": "labels.vti",
     "range": "range.vti",
     "range_png": "range.png",

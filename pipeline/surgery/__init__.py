@@ -43,6 +43,14 @@ exact solve and the plan file of the current moves one call away::
 """
 
 # the demo's surgery step (``facefem demo``): importable, not part of __all__
+from ._basis import (
+    BASIS_FILE,
+    SurgeryBasis,
+    basis_of_model,
+    build_surgery_basis,
+    load_surgery_basis,
+    write_model_basis,
+)
 from ._demo import run_surgery_demo as run_surgery_demo
 from ._live import LINEAR_TOLERANCE_MM, UNIT_MOVES, LivePreview, LiveSurgery, SegmentMove
 from ._outputs import landmark_table_csv, write_surgery_outputs
@@ -83,7 +91,9 @@ from ._simulate import (
 )
 
 __all__ = [
-    "BASE_SEGMENTS", "BONY_LANDMARKS", "LIMITS", "LINEAR_TOLERANCE_MM", "LivePreview",
+    "BASE_SEGMENTS", "BASIS_FILE", "BONY_LANDMARKS", "SurgeryBasis", "basis_of_model",
+    "build_surgery_basis", "load_surgery_basis", "write_model_basis", "LIMITS",
+    "LINEAR_TOLERANCE_MM", "LivePreview",
     "LiveSurgery", "Move", "PLAN_PRESETS", "RATIO_PAIRS", "RealisedPlan", "SegmentMove",
     "SkullSegments", "SurgeryPlan", "SurgeryResult", "UNIT_MOVES", "cut_skull",
     "expression_displacement", "hinge_transform", "jaw_rotation",

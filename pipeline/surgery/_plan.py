@@ -491,7 +491,8 @@ def _move_transform(move: Move, skull: SkullSegments, refs, condylar_axis, warni
 
 def realise_plan(plan: SurgeryPlan, skull_points, skull_triangles, skull_segment, *,
                  condylar_axis: Mapping[str, Any] | None = None,
-                 soft_landmarks: Mapping[str, Any] | None = None) -> RealisedPlan:
+                 soft_landmarks: Mapping[str, Any] | None = None,
+                 hard_landmarks=None) -> RealisedPlan:
     """Place a plan on a head: reference points, cuts, and one transform per segment.
 
     Parameters
@@ -506,6 +507,9 @@ def realise_plan(plan: SurgeryPlan, skull_points, skull_triangles, skull_segment
         Needed by presets and hinge moves.
     soft_landmarks : mapping name -> (3,), optional
         The face's landmarks (nasion, pogonion, ...).
+    hard_landmarks : pipeline.cephalometry.HardLandmarks, optional
+        Detected before on this skull with these landmarks and axis (a cache); ignored
+        when the plan gives bony landmarks or its own condylar axis.
 
     Raises
     ------
@@ -523,8 +527,10 @@ def realise_plan(plan: SurgeryPlan, skull_points, skull_triangles, skull_segment
     p = np.asarray(skull_points, float)
     base = np.zeros(len(p), np.int64) if skull_segment is None else \
         np.rint(np.asarray(skull_segment, float)).astype(np.int64)
+    cached = None if plan.bony_landmarks or plan.condylar_axis is not None else hard_landmarks
     refs, notes, frame = reference_points(p, skull_triangles, base, condylar_axis,
-                                          soft_landmarks, plan.bony_landmarks, with_frame=True)
+                                          soft_landmarks, plan.bony_landmarks, with_frame=True,
+                                          hard=cached)
     if condylar_axis is None:
         notes.append("no condylar axis: condyle reference points and hinge moves unavailable")
     cuts = []

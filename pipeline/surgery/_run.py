@@ -35,6 +35,7 @@ import numpy as np
 from ..errors import InputError, OutputError
 from ..model import MANIFEST, HeadModel, Surface, read_model, write_model
 from ..muscles import muscles_to_dict, parse_muscles
+from ._basis import basis_of_model
 from ._plan import SurgeryPlan, load_plan
 from ._simulate import SurgeryResult, simulate_surgery
 
@@ -138,11 +139,16 @@ def write_surgery_outputs_for(res: SurgeryResult, model: HeadModel, out: Path, *
 
 
 def simulate_model(model: HeadModel, plan: str | os.PathLike | SurgeryPlan, *,
-                   use_boundary: bool = True, solver=None, check_collisions: bool = True
-                   ) -> SurgeryResult:
+                   use_boundary: bool = True, solver=None, check_collisions: bool = True,
+                   basis: Any = "auto") -> SurgeryResult:
     """A surgery plan on a head model (:func:`simulate_surgery` on its face, skull, soft
     tissue, muscles and condylar axis); the model's reading warnings come first in the
-    result's."""
+    result's.
+
+    ``basis``: a :class:`SurgeryBasis`, None (always factorise), or ``"auto"``: the
+    model folder's ``surgery_basis.npz`` when it was built on the model as it is
+    (:func:`basis_of_model`; a stale one is named in a note).
+    """
     p = plan if isinstance(plan, SurgeryPlan) else load_plan(plan)
     if model.skull is None or model.tissue is None:
         raise InputError("surgery needs a head model with a skull and soft tissue (springs)")
@@ -150,12 +156,17 @@ def simulate_model(model: HeadModel, plan: str | os.PathLike | SurgeryPlan, *,
     if model.muscles is not None:
         muscles = parse_muscles(model.muscles, source=str(model.files.get("muscles",
                                                                           "muscles")))
+    note = None
+    if isinstance(basis, str):
+        if basis != "auto":
+            raise InputError(f"basis must be a SurgeryBasis, None or 'auto', got {basis!r}")
+        basis, note = (None, None) if solver is not None else basis_of_model(model)
     res = simulate_surgery(model.face, model.skull.points, model.skull.triangles,
                            model.skull_segment, model.tissue, p,
                            condylar_axis=model.condylar_axis, muscles=muscles,
                            use_boundary=use_boundary, solver=solver,
-                           check_collisions=check_collisions)
-    res.warnings[:0] = model.warnings
+                           check_collisions=check_collisions, basis=basis)
+    res.warnings[:0] = model.warnings + ([f"note: {note}"] if note else [])
     return res
 
 

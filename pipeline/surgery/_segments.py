@@ -286,7 +286,7 @@ def reference_points(skull_points, skull_triangles, base,
                      condylar_axis: Mapping[str, Any] | None = None,
                      soft_landmarks: Mapping[str, Any] | None = None,
                      bony_landmarks: Mapping[str, Any] | None = None, *,
-                     with_frame: bool = False):
+                     with_frame: bool = False, hard=None):
     """Named points the presets and the landmark table refer to.
 
     The hard-tissue cephalometric landmarks (:data:`BONY_LANDMARKS`, detected on the
@@ -312,6 +312,10 @@ def reference_points(skull_points, skull_triangles, base,
         Bony landmarks that could not be detected, with the reason.
     frame : pipeline.cephalometry.HeadFrame
         Only with ``with_frame``: the cephalometric frame they were found in.
+
+    ``hard`` (a :class:`pipeline.cephalometry.HardLandmarks` detected before on the same
+    skull, landmarks and axis, e.g. the surgery basis's) replaces the detection; it
+    cannot be combined with ``bony_landmarks``.
     """
     out: dict[str, np.ndarray] = {}
     if condylar_axis is not None:
@@ -328,9 +332,13 @@ def reference_points(skull_points, skull_triangles, base,
     if unknown:
         raise InputError(f"bony landmarks {sorted(unknown)} unknown; expected among "
                          f"{list(BONY_LANDMARKS)}")
-    hard = detect_hard_landmarks(skull_points, skull_triangles, base,
-                                 soft_landmarks=soft_landmarks, condylar_axis=condylar_axis,
-                                 given=given)
+    if hard is not None and given:
+        raise InputError("reference_points: cached hard landmarks cannot be combined with "
+                         "given bony landmarks")
+    if hard is None:
+        hard = detect_hard_landmarks(skull_points, skull_triangles, base,
+                                     soft_landmarks=soft_landmarks,
+                                     condylar_axis=condylar_axis, given=given)
     out.update(hard.points)
     notes = [f"bony landmark {k!r} not detected: {why}" for k, why in hard.missing.items()
              if not k.startswith("porion")]

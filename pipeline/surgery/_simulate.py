@@ -391,6 +391,7 @@ class SurgeryResult:
     reference_segment: str = "skull"
     face_triangles: np.ndarray | None = None
     cephalometry: list[dict] = field(default_factory=list)
+    solved_by: str = "factorisation"
 
     @property
     def skull(self) -> SkullSegments:
@@ -407,6 +408,7 @@ class SurgeryResult:
                 if len(tot) else [0.0, 0.0],
                 "reference_segment": self.reference_segment,
                 "spring_target": self.realised.plan.spring_target,
+                "solved_by": self.solved_by,
                 "cuts": [c.to_json() for c in self.skull.cuts], "cut_info": self.skull.info,
                 "reference_points": {k: np.asarray(v).tolist()
                                      for k, v in self.realised.refs.items()}}
@@ -501,8 +503,8 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
                      condylar_axis: Mapping[str, Any] | None = None,
                      muscles: Mapping[str, Any] | None = None,
                      solver: FaceSolver | None = None, use_boundary: bool = True,
-                     reference_segment: str = "skull", check_collisions: bool = True
-                     ) -> SurgeryResult:
+                     reference_segment: str = "skull", check_collisions: bool = True,
+                     basis=None) -> SurgeryResult:
     """Run a surgery plan on a face model (module docstring for the method).
 
     Parameters
@@ -526,6 +528,11 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
     reference_segment : str
         Segment whose motion is applied exactly (the cranium).
     check_collisions : bool
+    basis : pipeline.surgery.SurgeryBasis, optional
+        Built on this face, skull and tissue (:mod:`._basis`): a plan whose segments are
+        unions of its regions is composed from it exactly, without a factorisation
+        (``solved_by = "surgery basis"``); with ``solver`` given, or boundary conditions
+        off, or another spring model, it is not used.
 
     Returns
     -------
@@ -537,9 +544,11 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
         Invalid plan for this head (see :func:`realise_plan`); a collision
         with ``on_collision = "error"``.
     """
+    if basis is not None and (solver is not None or not use_boundary):
+        basis = None
     realised = plan if isinstance(plan, RealisedPlan) else realise_plan(
         plan, skull_points, skull_triangles, skull_segment, condylar_axis=condylar_axis,
-        soft_landmarks=face.landmarks)
+        soft_landmarks=face.landmarks, hard_landmarks=None if basis is None else basis.hard())
     skull = realised.skull
     warnings = list(realised.warnings)
     transforms = realised.segment_transforms()
@@ -558,10 +567,17 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
         np.zeros(0, np.int64)
     d = spring_displacements(tissue, spring_seg, transforms,
                              target=realised.plan.spring_target, reference=t_ref)
-    if solver is None:
-        solver = FaceSolver(face, tissue, use_boundary=use_boundary)
-    coeffs = solver.solve(d)
-    a = solver.vertex_values(coeffs)
+    grouping = None
+    if basis is not None and realised.plan.spring_target == basis.spring_target:
+        grouping = basis.grouping(spring_seg)
+    if grouping is not None:
+        coeffs = basis.compose(grouping, transforms, t_ref)
+        a = coeffs[:face.n_points]
+    else:
+        if solver is None:
+            solver = FaceSolver(face, tissue, use_boundary=use_boundary)
+        coeffs = solver.solve(d)
+        a = solver.vertex_values(coeffs)
     x0 = face.points
     x_post = t_ref.apply(x0 + a)
     disp = x_post - x0
@@ -585,7 +601,12 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
     rows = []
     names, q, uv, dist = landmark_uv(face)
     if names:
-        a_l = np.asarray(solver.evaluate(coeffs, uv)).reshape(-1, 3)
+        if grouping is not None and tuple(names) == basis.landmark_names:
+            a_l = basis.landmarks(grouping, transforms, t_ref)
+        else:
+            if solver is None:
+                solver = FaceSolver(face, tissue, use_boundary=use_boundary)
+            a_l = np.asarray(solver.evaluate(coeffs, uv)).reshape(-1, 3)
         post = t_ref.apply(q + a_l)
         for i, n in enumerate(names):
             rows.append({"landmark": n, "kind": "soft", "segment": None,
@@ -625,7 +646,8 @@ def simulate_surgery(face: Surface, skull_points, skull_triangles, skull_segment
                          landmarks=rows, ratios=ratios, collisions=collisions,
                          warnings=warnings, muscles_post=muscles_post, muscle_table=mtable,
                          solver=solver, reference_segment=reference_segment,
-                         face_triangles=face.triangles, cephalometry=ceph)
+                         face_triangles=face.triangles, cephalometry=ceph,
+                         solved_by="factorisation" if grouping is None else "surgery basis")
 
 
 def jaw_rotation(face: Surface, skull_points, skull_triangles, skull_segment,
