@@ -216,6 +216,26 @@ def evaluation_matrix(basis: HCTBasis, points_uv, *, derivative: int = 0) -> sp.
     """
     if derivative not in range(6):
         raise InputError(f"derivative must be in 0..5, got {derivative}")
+    pts = np.asarray(points_uv, dtype=np.float64)
+    if derivative == 0 and pts.ndim == 2 and pts.shape[1] == 2 and len(pts):
+        # at a mesh vertex the HCT basis is nodal: its value DOF's function is 1, every
+        # other function 0 (the tissue springs sit on the vertices: no search, no
+        # evaluation, and K gains a diagonal instead of 12 x 12 blocks of round-off)
+        vertex = _vertex_at(basis.mesh.uv, pts)
+        on = vertex >= 0
+        if on.any():
+            rows = [np.flatnonzero(on)]
+            cols = [basis.value_dofs[vertex[on]]]
+            vals = [np.ones(int(on.sum()))]
+            off = np.flatnonzero(~on)
+            if len(off):
+                rest = evaluation_matrix(basis, pts[off]).tocoo()
+                rows.append(off[rest.row])
+                cols.append(rest.col)
+                vals.append(rest.data)
+            return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                         np.concatenate(cols))),
+                                 shape=(len(pts), basis.ndof))
     tri, bary = basis.mesh.locate(points_uv)
     order = 0 if derivative == 0 else (1 if derivative < 3 else 2)
     vals = basis.eval_local(tri, bary, order)[:, derivative]
@@ -223,6 +243,16 @@ def evaluation_matrix(basis: HCTBasis, points_uv, *, derivative: int = 0) -> sp.
     rows = np.repeat(np.arange(q), 12)
     return sp.csr_matrix((vals.ravel(), (rows, basis.element_dofs[tri].ravel())),
                          shape=(q, basis.ndof))
+
+
+def _vertex_at(uv: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(Q,) index of the mesh vertex at exactly each point's (u, v), -1 where none is."""
+    key = np.ascontiguousarray(uv, dtype=np.float64).view(np.complex128).ravel()
+    q = np.ascontiguousarray(points, dtype=np.float64).view(np.complex128).ravel()
+    order = np.argsort(key, kind="stable")
+    pos = np.minimum(np.searchsorted(key[order], q), len(key) - 1)
+    found = order[pos]
+    return np.where(key[found] == q, found, -1)
 
 
 def _as_columns(name: str, values, count: int) -> tuple[np.ndarray, bool]:

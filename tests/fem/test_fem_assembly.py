@@ -95,3 +95,25 @@ def test_point_load_is_work_conjugate():
     a = rng.standard_normal((basis.ndof, 2))
     work = np.sum(f * fem.evaluate(basis, a, pts))
     assert abs(np.sum(fem.point_load_vector(basis, pts, f) * a) - work) < 1e-12 * np.abs(work) + 1e-12
+
+
+def test_evaluation_at_vertices_is_the_nodal_value_and_matches_the_located_evaluation():
+    """At a mesh vertex the HCT field is the vertex's value DOF: the shortcut's rows are unit
+    rows, equal to evaluating the element there; points elsewhere are located as before."""
+    mesh = random_mesh(40, 11)
+    basis = fem.HCTBasis(mesh)
+    rng = np.random.default_rng(5)
+    a = rng.standard_normal((basis.ndof, 3))
+    idx = rng.permutation(mesh.n_vertices)[:25]
+    inside = rng.uniform(0.05, 0.95, (10, 2))
+    nudged = mesh.uv[idx[:5]] + 1e-9  # near a vertex, not on it
+    pts = np.vstack([mesh.uv[idx], inside, nudged])
+    p = fem.evaluation_matrix(basis, pts)
+    assert np.array_equal(p[:25].toarray(), np.eye(basis.ndof)[basis.value_dofs[idx]])
+    # the same rows by locating every point in its triangle and evaluating the element
+    tri, bary = mesh.locate(pts)
+    vals = basis.eval_local(tri, bary, 0)[:, 0]
+    located = np.einsum("qk,qkc->qc", vals, a[basis.element_dofs[tri]])
+    assert np.abs(p @ a - located).max() < 1e-12
+    assert np.abs(p[25:] @ a - located[25:]).max() < 1e-14  # identical path off the vertices
+    assert np.abs((p @ a)[:25] - a[idx]).max() == 0.0
