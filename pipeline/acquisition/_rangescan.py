@@ -451,6 +451,8 @@ def cast_rays(
     rows = np.arange(n_theta)
     gy, gx = np.mgrid[0:ny, 0:nx]
     pix_r = np.hypot(ox + sx * gx - cx, oy + sy * gy - cy)
+    # the rays' samples sit at the same (y, x) in every slice: their bilinear stencils once
+    stencil = _Bilinear(yj, xi, (ny, nx))
     for k in range(nz):
         if not mask[k].any():
             status[k] = 1
@@ -464,14 +466,14 @@ def cast_rays(
         m1 = min(len(radii), int(np.searchsorted(radii, r_hi)) + 2)
         sl = slice(m0, m1)
         shp = (n_theta, m1 - m0)
-        cc = np.stack([yj[:, sl].ravel(), xi[:, sl].ravel()])
         ins = inside[:, sl]
-        prof = ndimage.map_coordinates(image[k], cc, order=1, mode="nearest").reshape(shp)
+        sample = stencil.window(sl)
+        prof = sample(image[k])
         prof = np.where(ins, prof, 0.0)
         e_dist = ndimage.distance_transform_edt(~edges[k], sampling=(sy, sx))
         m_dist = ndimage.distance_transform_edt(~mask[k], sampling=(sy, sx))
-        near_e = ndimage.map_coordinates(e_dist, cc, order=1, mode="nearest").reshape(shp)
-        near_m = ndimage.map_coordinates(m_dist, cc, order=1, mode="nearest").reshape(shp)
+        near_e = sample(e_dist)
+        near_m = sample(m_dist)
         a, b = prof[:, :-1], prof[:, 1:]
         # the inner sample of a crossing lies in the head; either sample near an edge
         near_edge = np.minimum(near_e[:, :-1], near_e[:, 1:]) <= etol
@@ -488,14 +490,44 @@ def cast_rays(
         li = np.clip(last_in - m0, 0, shp[1] - 1)
         cut = ~has & (prof[rows, li] >= level) & (last_in < m1)
         if fov is not None:
-            outer = np.stack([cc[0].reshape(shp)[rows, np.minimum(m + 2, shp[1] - 1)],
-                              cc[1].reshape(shp)[rows, np.minimum(m + 2, shp[1] - 1)]])
+            mo = m0 + np.minimum(m + 2, shp[1] - 1)
+            outer = np.stack([yj[rows, mo], xi[rows, mo]])
             edge = ndimage.map_coordinates(fov[k].astype(np.float32), outer, order=1,
                                            mode="nearest") < 0.999
             cut |= has & edge
         status[k] = np.where(cut, 3, np.where(has, 0, 1))
     z = oz + sz * np.arange(nz)
     return RangeImage(rng, theta, z, np.array([cx, cy]), status)
+
+
+class _Bilinear:
+    """Linear interpolation at fixed (row, column) positions of 2-D images, as
+    ``scipy.ndimage.map_coordinates(image, (y, x), order=1, mode="nearest")`` computes it
+    (positions clamped to the image, the result in the image's dtype), with the
+    stencils found once for every image of the same shape (the slices of a volume)."""
+
+    def __init__(self, y: np.ndarray, x: np.ndarray, shape: tuple[int, int]):
+        ny, nx = shape
+        y = np.clip(np.asarray(y, np.float64), 0.0, ny - 1)
+        x = np.clip(np.asarray(x, np.float64), 0.0, nx - 1)
+        y0 = np.minimum(np.floor(y), max(ny - 2, 0)).astype(np.intp)
+        x0 = np.minimum(np.floor(x), max(nx - 2, 0)).astype(np.intp)
+        self.wy, self.wx = y - y0, x - x0
+        self.i00 = y0 * nx + x0
+        self.dy, self.dx = (nx if ny > 1 else 0), (1 if nx > 1 else 0)
+
+    def window(self, cols: slice):
+        """A sampler of the positions ``[:, cols]``: image -> (T, len(cols)) values."""
+        i00, wy, wx = self.i00[:, cols], self.wy[:, cols], self.wx[:, cols]
+        dy, dx = self.dy, self.dx
+
+        def sample(img: np.ndarray) -> np.ndarray:
+            f = img.reshape(-1)
+            top = f[i00] * (1.0 - wx) + f[i00 + dx] * wx
+            bottom = f[i00 + dy] * (1.0 - wx) + f[i00 + dy + dx] * wx
+            return (top * (1.0 - wy) + bottom * wy).astype(img.dtype, copy=False)
+
+        return sample
 
 
 def _refine_on_gradient(prof: np.ndarray, m: np.ndarray, r0: np.ndarray, radii: np.ndarray,

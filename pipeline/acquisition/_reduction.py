@@ -187,11 +187,20 @@ def adaptive_reduction(
     d_min = 1.0001 * min(span[0] / max(nt - 1, 1), span[1] / max(nz - 1, 1))
     error_target = max(int(kept.sum()), int(round((1.0 - quality_fraction) * target)))
 
+    last: list = [None, None]  # the kept set last triangulated, and its triangles
+
+    def triangulate(sel: np.ndarray) -> np.ndarray:
+        """Delaunay triangles of ``uvn[sel]`` (local indices); a kept set that did not
+        change since the last call (a stage that added nothing) is not triangulated again."""
+        if last[0] is None or not np.array_equal(last[0], sel):
+            last[0], last[1] = sel.copy(), _delaunay(uvn[sel])
+        return last[1]
+
     def sample_errors(sel: np.ndarray):
         """Every grid sample inside (or on) every triangle of the Delaunay triangulation of
         ``sel``, by scan-line rasterisation in (ray, slice) index space, where the kept
         vertices are lattice points; with its range error against the linear interpolant."""
-        tris = sel[_delaunay(uvn[sel])]
+        tris = sel[triangulate(sel)]
         pj, pk, pt = _rasterize(jj_all[tris], kk_all[tris])
         pid = pk * nt + pj
         a, b, c = (tris[pt, i] for i in range(3))
@@ -242,7 +251,7 @@ def adaptive_reduction(
         sel = np.nonzero(kept)[0]
         if len(sel) >= target:
             break
-        tl = _delaunay(uvn[sel])
+        tl = triangulate(sel)
         q = triangle_quality(uvn[sel], tl)
         bad = np.nonzero(q["min_angle_deg"] < min_angle_deg)[0]
         if bad.size == 0:
@@ -292,7 +301,7 @@ def adaptive_reduction(
             pid = pid[np.sort(first)]
             kept[pid[: target - len(sel)]] = True
         sel = np.nonzero(kept)[0]
-        tl = _delaunay(uvn[sel])
+        tl = triangulate(sel)
         q = triangle_quality(uvn[sel], tl)
         bad = np.nonzero(q["min_angle_deg"] < 10.0)[0]
         if bad.size == 0:
@@ -311,7 +320,7 @@ def adaptive_reduction(
         banned[:] = False
         banned[drop] = True  # not straight back in; later rounds may take them again
     sel = np.nonzero(kept)[0]
-    tris = _delaunay(uvn[sel])
+    tris = triangulate(sel)
     return _subset_mesh(grid, full, sel, tris, "adaptive_greedy_delaunay_uv")
 
 

@@ -113,3 +113,29 @@ def test_scan_parameters_reach_the_scan():
     scan = range_scan(vol, params=RangeScanParameters(n_theta=180, half_width_deg=60))
     assert len(scan.raw.theta) == 180
     assert np.degrees(np.ptp(scan.grid.theta)) == pytest.approx(120.0, abs=2.0)
+
+
+def test_ray_sampler_equals_map_coordinates_inside_on_the_border_and_outside():
+    """The rays' precomputed bilinear stencils give what scipy's linear interpolation with
+    mode="nearest" gives, for float32 and float64 images, including positions on the last
+    row/column and outside the image (clamped)."""
+    from scipy import ndimage
+
+    from pipeline.acquisition._rangescan import _Bilinear
+
+    rng = np.random.default_rng(2)
+    ny, nx = 23, 31
+    y = np.concatenate([rng.uniform(-3, ny + 2, 400), [0, ny - 1, ny - 1, 0, 5.0, ny - 1.5]])
+    x = np.concatenate([rng.uniform(-3, nx + 2, 400), [0, nx - 1, 0, nx - 1, nx - 1, 7.0]])
+    y, x = y.reshape(2, -1), x.reshape(2, -1)
+    sampler = _Bilinear(y, x, (ny, nx)).window(slice(None))
+    for dtype in (np.float32, np.float64):
+        img = rng.standard_normal((ny, nx)).astype(dtype)
+        want = ndimage.map_coordinates(img, np.stack([y.ravel(), x.ravel()]), order=1,
+                                       mode="nearest").reshape(y.shape)
+        got = sampler(img)
+        assert got.dtype == dtype
+        tol = 4 * np.finfo(dtype).eps * np.abs(img).max()
+        assert np.abs(got - want).max() <= tol
+    cols = _Bilinear(y, x, (ny, nx)).window(slice(10, 20))
+    assert np.array_equal(cols(img), sampler(img)[:, 10:20])
