@@ -200,8 +200,15 @@ class SurgeryBasis:
                 "landmarks": list(self.landmark_names), "hard_landmarks": self.hard_landmarks,
                 "presets": list(self.presets), "spring_target": self.spring_target,
                 "n_vertices": int(self.n_vertices)}
-        np.savez(buf, meta=np.array(json.dumps(meta)), spring_region=self.spring_region,
-                 centre=self.centre, coeffs=self.coeffs, landmark_values=self.landmark_values)
+        arrays = {"meta": np.array(json.dumps(meta)), "spring_region": self.spring_region,
+                  "centre": self.centre, "coeffs": self.coeffs,
+                  "landmark_values": self.landmark_values}
+        # numpy's .npz layout, written with a fixed time stamp: the same basis, the same bytes
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+            for name, arr in arrays.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                with zf.open(info, "w", force_zip64=True) as f:
+                    np.lib.format.write_array(f, np.asanyarray(arr), allow_pickle=False)
         return write_bytes_atomic(path, buf.getvalue())
 
 

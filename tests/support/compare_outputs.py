@@ -155,6 +155,12 @@ def compare_file(old: Path, new: Path, roots: tuple[Path, Path], atol: float) ->
                for v in (va, vb)]
         _compare_arrays({"voxels": np.asarray(va.array), "geometry": geo[0]},
                         {"voxels": np.asarray(vb.array), "geometry": geo[1]}, atol, out)
+    elif suf == ".npz":
+        with np.load(old, allow_pickle=False) as za, np.load(new, allow_pickle=False) as zb:
+            def arrays(z):
+                return {k: str(z[k][()]) if z[k].dtype.kind == "U" else z[k] for k in z.files}
+
+            _compare_arrays(arrays(za), arrays(zb), atol, out)
     elif suf == ".fau":
         from pipeline.facs import AULibrary
 
