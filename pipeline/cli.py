@@ -309,6 +309,49 @@ def _cmd_surgery(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_uncertainty(args: argparse.Namespace) -> int:
+    from ._progress import progress_bar
+    from .model import model_folder_of
+    from .pictures import render_uncertainty
+    from .surgery import load_plan
+    from .validation import UNCERTAINTY_FILES, parse_range, run_uncertainty
+
+    ranges = dict(parse_range(r) for r in args.ranges)  # bad input stops before the work
+    if args.samples < 2:
+        from .errors import InputError
+
+        raise InputError(f"--samples must be at least 2, got {args.samples}")
+    model_folder_of(args.model)
+    plan = load_plan(args.plan)
+    out = Path(args.output)
+    with progress_bar("uncertainty", enabled=not args.quiet) as progress:
+        run = run_uncertainty(args.model, plan, out, samples=args.samples, seed=args.seed,
+                              ranges=ranges, progress=scaled(progress, 0.0, 0.9))
+        res, doc = run["result"], run["document"]
+        if not args.no_picture:
+            progress(0.9, "the picture")
+            render_uncertainty(res.face_post, run["face"].triangles, res.postop["band90_mm"],
+                               out / UNCERTAINTY_FILES["png"],
+                               smile_band=None if res.smile_band is None
+                               else res.smile_band["band90_mm"],
+                               table=doc["postop_face"], smile_table=doc["smile"],
+                               title=f"{plan.name}: 90 % bands over {args.samples} samples of "
+                                     "the tissue parameters")
+            progress(1.0, "done")
+    _print_warnings(res.notes)
+    if not args.quiet:
+        print(f"{'unit':12s} {'face band':>10s} {'max':>6s} {'smile band':>11s} {'max':>6s}  (mm)")
+        for name, s in doc["postop_face"].items():
+            sm = (doc["smile"] or {}).get(name)
+            smile = f"{sm['band90_mean_mm']:11.2f} {sm['band90_max_mm']:6.2f}" if sm else \
+                f"{'-':>11s} {'-':>6s}"
+            print(f"{name:12s} {s['band90_mean_mm']:10.2f} {s['band90_max_mm']:6.2f} {smile}")
+        ratio = doc["seconds_per_sample_over_factorisation"]
+        print(f"{res.seconds['per_sample']:.2f} s per sample ({ratio:.1f}x one "
+              f"factorisation); files in {out}/")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from ._progress import progress_bar
     from .pictures import render_comparison
@@ -632,6 +675,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_compare)
 
+    p = sub.add_parser("uncertainty", help="bands of a plan's post-operative face and smile "
+                                           "over the tissue parameters' ranges")
+    p.add_argument("model", help="model folder from 'facefem run' (or its model.facefem)")
+    p.add_argument("plan", help="plan .toml/.json or a preset: mandibular_advancement_5mm, "
+                                "lefort1_advancement, jaw_rotation_15deg")
+    p.add_argument("-o", "--output", required=True,
+                   help="output folder: uncertainty.vtp, uncertainty.json, uncertainty.png")
+    p.add_argument("--samples", type=int, default=20, metavar="N",
+                   help="Latin hypercube samples (default 20; each one factorisation)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--range", action="append", default=[], metavar="NAME=LOW:HIGH",
+                   dest="ranges", help="replace a default range: skin, fat, muscle, soft "
+                   "(kPa) or spring_scale, e.g. --range fat=2:4.5 (LOW=HIGH fixes it); "
+                   "repeatable")
+    p.add_argument("--no-picture", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=_cmd_uncertainty)
+
     p = sub.add_parser("report", help="preview report (HTML + PDF) of one or more surgery plans")
     p.add_argument("model", help="model folder from 'facefem run' (or its model.facefem)")
     p.add_argument("plans", nargs="+", metavar="PLAN",
@@ -686,6 +747,7 @@ _INPUTS_AND_OUTPUT = {
     "report": (("model", "plans"), "output"),
     "batch": (("manifest",), "output"),
     "compare": (("predicted", "target", "landmarks"), "output"),
+    "uncertainty": (("model", "plan"), "output"),
 }
 
 
@@ -695,7 +757,7 @@ _INPUTS_AND_MODEL_PARTS = {
     "tissue": (("tissue_table", "alpha", "beta", "boundary"),
                ("face", "springs", "tissue", "stiffness_png")),
     "library": (("facs",), ("muscles", "muscles_preview", "au_library", "au_library_vtp",
-                            "emotions", "expressions", "emotions_png")),
+                            "emotions", "expressions", "emotions_png", "surgery_basis")),
 }
 
 
@@ -758,7 +820,8 @@ def _check_outputs(args: argparse.Namespace) -> None:
 #: holds its own lock.
 _OUTPUT_FOLDER = {c: "output" for c in ("phantom", "demo", "run", "acquire", "register",
                                          "edges", "rangescan", "skull", "segment", "surgery",
-                                         "report", "compare")} | {"tissue": "model",
+                                         "report", "compare", "uncertainty")} | {
+                                             "tissue": "model",
                                                               "library": "model"}
 
 

@@ -74,3 +74,22 @@ def readme_run(tmp_path_factory):
         os.chdir(old)
     scope["stdout"] = out.getvalue()
     return work, scope
+
+
+@pytest.fixture(scope="session")
+def phantom_model(tmp_path_factory):
+    """The small phantom through the acquisition and tissue stages (3000 face vertices):
+    the model folder, the phantom and the tissue model; built once per session."""
+    import json
+
+    from pipeline.acquisition import run_acquisition
+    from pipeline.tissue import run_tissue
+    from sample_volumes import make_phantom
+
+    ph = make_phantom("small", seed=0)
+    out = tmp_path_factory.mktemp("phantom_model")
+    run_acquisition(ph.ct, out_dir=out, labels=ph.labels, landmarks=ph.truth["landmarks"],
+                    target_vertices=3000, picture=False)
+    (out / "condylar_axis.json").write_text(json.dumps(ph.truth["condylar_axis"]))
+    tissue = run_tissue(out)["model"]
+    return out, ph, tissue

@@ -220,6 +220,19 @@ CASES = [
      "ct.txt"),
     ("compare: into the model", "compare {model} {model}/face.vtp -o {model}/cmp",
      "is inside the predicted folder"),
+    # uncertainty
+    ("uncertainty: a range with min > max", "uncertainty {model} lefort1_advancement --range "
+     "fat=5:2 -o {out}", "range of fat: min 5 > max 2"),
+    ("uncertainty: unknown parameter", "uncertainty {model} lefort1_advancement --range "
+     "bone=1:2 -o {out}", "NAME one of ['skin', 'fat', 'muscle', 'soft', 'spring_scale']"),
+    ("uncertainty: a range that is no number", "uncertainty {model} lefort1_advancement "
+     "--range skin=soft:hard -o {out}", "LOW and HIGH must be numbers"),
+    ("uncertainty: one sample", "uncertainty {model} lefort1_advancement --samples 1 -o {out}",
+     "--samples must be at least 2"),
+    ("uncertainty: unknown preset", "uncertainty {model} no_such_preset -o {out}",
+     "no_such_preset: no such file (and not a preset"),
+    ("uncertainty: into the model", "uncertainty {model} lefort1_advancement -o {model}/u",
+     "inside the model folder"),
     # surgery, report
     ("surgery: unknown preset", "surgery {model} no_such_preset -o {out}",
      "no_such_preset: no such file (and not a preset"),

@@ -24,8 +24,9 @@ from ._scene import (
     skin_to_red,
     view,
 )
+from ._uncertainty import render_uncertainty
 
 __all__ = ["BONE", "SKIN", "STANDARD_VIEWS", "Layer", "Scene", "View", "is_blank",
            "jpeg_bytes", "png_bytes", "profile_overlay_png", "render_comparison",
-           "render_expressions", "render_face_and_skull", "save_png", "save_window_png",
-           "skin_to_red", "view"]
+           "render_uncertainty", "render_expressions", "render_face_and_skull", "save_png",
+           "save_window_png", "skin_to_red", "view"]
