@@ -1,4 +1,4 @@
-"""Live surgery: the post-operative face in real time from unit move fields (issue #13).
+"""Live surgery: the exact post-operative face in real time from unit solves (issue #13).
 
 A head model is cut into bone segments once (a plan's osteotomies and cuts).
 Each movable segment g gets six *unit move fields* U_{g,0..5}: the face's
@@ -41,19 +41,30 @@ right-hand sides of a segment are four scalar ones, d_s = 1 and d_s =
 model's :class:`pipeline.model.FaceSolver` (one factorisation, shared
 with :meth:`LiveSurgery.exact`).
 
-Accuracy. A translation enters the spring targets exactly, so a preview of
-translations equals the full solve to round-off, at any size. A rotation R
-by angles summing to theta (radians, with the opening) misses the exact
-targets by |(R - I - theta K)(p - c)| <= (e^theta - 1 - theta) |p - c|
-(about theta^2 / 2 |p - c|: quadratic), largest at the segment's spring
-farthest from the pivot (the lever, rho_g). The *linear range* of a
-segment is the rotation for which that bound reaches
-:data:`LINEAR_TOLERANCE_MM`; a move beyond it gets a warning suggesting
-:meth:`LiveSurgery.exact`. Measured on the demo's 20k-vertex face
-(benchmarks/live_surgery.py): the preview's error over the face stays below
-0.9 times this bound; at 5 degrees it is 0.05-0.18 mm for the osteotomy
-segments and 0.39 mm for the jaw's opening, a quarter of that at 2.5 degrees;
-the linear ranges are 6-7.5 degrees for the segments, 5.3 for the jaw.
+Exact composition (:meth:`LiveSurgery.preview`). The same four scalar solves give
+the exact face of any rigid motion, not only the first-order one: a spring on
+segment g moved by T(x) = R x + t' (relative to the cranium) has the target
+displacement T(p) - p = (R - I)(p - c) + (T(c) - c), so
+
+    a = sum_g  psi_g (R_g - I)^T + phi_g (T_g(c_g) - c_g)^T,
+
+a (N, 4G) by (4G, 3) product with R_g and T_g the exact transforms of the moves
+(:meth:`LiveSurgery.transforms`, hinge included). The preview is therefore the
+full solve to round-off at any angle (tested at 15 and 30 degrees); there is no
+linear range to stay within (:mod:`._basis` uses the same identity for
+``facefem surgery``).
+
+The linear unit fields (:attr:`LiveSurgery.fields`, :meth:`LiveSurgery.compose` of
+:meth:`LiveSurgery.coefficients`) stay for scripts that want one matrix-vector
+product of slider values. Their error: a translation enters the spring targets
+exactly; a rotation R by angles summing to theta (radians, with the opening)
+misses the exact targets by |(R - I - theta K)(p - c)| <= (e^theta - 1 - theta)
+|p - c| (about theta^2 / 2 |p - c|: quadratic), largest at the segment's spring
+farthest from the pivot (the lever, rho_g; :meth:`LiveSurgery.error_bound_mm`);
+the *linear range* (:attr:`LiveSurgery.linear_range_deg`) is the rotation at
+which that bound reaches :data:`LINEAR_TOLERANCE_MM`. Measured on the demo's
+20k-vertex face (benchmarks/live_surgery.py): at 5 degrees their error is
+0.05-0.18 mm for the osteotomy segments and 0.39 mm for the jaw's opening.
 
 Exact: :meth:`LiveSurgery.exact` runs :func:`simulate_model` with the plan
 of the current moves (:meth:`LiveSurgery.plan_document`; cuts included),
@@ -95,8 +106,8 @@ from ._simulate import SurgeryResult, landmark_uv, segment_collisions
 __all__ = ["LiveSurgery", "SegmentMove", "LivePreview", "LINEAR_TOLERANCE_MM",
            "REFERENCE_SEGMENT", "UNIT_MOVES"]
 
-#: The preview's accepted error, mm: a segment's linear range is the rotation at which the
-#: bound on the error of its springs' targets reaches this (module docstring).
+#: The linear unit fields' accepted error, mm: a segment's linear range is the rotation at
+#: which the bound on the error of its springs' targets reaches this (module docstring).
 LINEAR_TOLERANCE_MM = 0.5
 #: The segment held fixed; every move is relative to it.
 REFERENCE_SEGMENT = "skull"
@@ -179,7 +190,7 @@ class LivePreview:
     ----------
     face_pre, face_post : (N, 3) ndarray
     displacement : (N, 3) ndarray
-        face_post - face_pre, the composed unit fields.
+        face_post - face_pre, composed exactly from the unit solves.
     landmark_names : tuple of str
         The face's soft-tissue landmarks.
     landmarks_pre, landmarks_post : (Q, 3) ndarray
@@ -188,10 +199,10 @@ class LivePreview:
     transforms : dict segment name -> RigidTransform
         Every segment's exact rigid motion (the bone is not linearised).
     error_bound_mm : dict segment name -> float
-        Bound on the linearisation error of the segment's spring targets.
+        0 for every segment: the preview is exact (kept for scripts that read it; the
+        linear unit fields' bound is :meth:`LiveSurgery.error_bound_mm`).
     warnings : list of str
-        Moves beyond the anatomical ranges (as the exact solve records them) or the
-        preview's linear range.
+        Moves beyond the anatomical ranges (as the exact solve records them).
     """
 
     face_pre: np.ndarray
@@ -361,6 +372,7 @@ class LiveSurgery:
                     f[g, 3 + i] = _DEG * np.cross(eye[i], psi)
             out[key] = f
         self.fields, self.landmark_fields = out["face"], out["landmarks"]
+        self._scalar = scalar  # phi, psi per segment: the exact composition (module docstring)
         self._stack = self.fields.reshape(6 * g_n, 3 * face.n_points)
         self._lm_stack = self.landmark_fields.reshape(6 * g_n, 3 * len(self.landmark_names))
         self.precompute_seconds = time.perf_counter() - t0
@@ -512,8 +524,28 @@ class LiveSurgery:
         tr, _, warnings = place_moves(moves, self.skull, self.refs, self._axis)
         return tr, warnings
 
+    def exact_displacement(self, transforms: Mapping[str, RigidTransform] | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
+        """The face's and the landmarks' displacement (N, 3), (Q, 3) of rigid segment
+        motions, exactly (module docstring, *Exact composition*); default the current moves.
+        """
+        if transforms is None:
+            transforms = self._placed()[0]
+        w = np.zeros((4 * len(self.segments), 3))
+        eye = np.eye(3)
+        for g, n in enumerate(self.segments):
+            tr = transforms.get(n)
+            if tr is None or tr.is_identity():
+                continue
+            c = self.pivots[n]
+            w[4 * g] = tr.apply(c[None])[0] - c
+            w[4 * g + 1: 4 * g + 4] = (tr.rotation - eye).T
+        return self._scalar["face"] @ w, self._scalar["landmarks"] @ w
+
     def error_bound_mm(self) -> dict[str, float]:
-        """Per segment, the bound on the preview's error in its springs' targets, mm."""
+        """Per segment, the bound on the error of the linear unit-field composition
+        (:meth:`compose` of :meth:`coefficients`) in its springs' targets, mm; the
+        preview itself is exact."""
         out = {}
         for n in self.segments:
             mv = self._moves.get(n)
@@ -526,24 +558,19 @@ class LiveSurgery:
         return out
 
     def preview(self) -> LivePreview:
-        """The post-operative face of the current moves from the unit fields."""
+        """The post-operative face of the current moves, composed exactly from the unit
+        solves (the same face as :meth:`exact` to round-off, at any angle)."""
         w = self.coefficients()
-        disp = self.compose(w)
-        x0 = self.model.face.points
-        lm = (w @ self._lm_stack).reshape(-1, 3) if len(self.landmark_names) else \
-            np.zeros((0, 3))
         transforms, warnings = self._placed()
-        bound = self.error_bound_mm()
-        for n, b in bound.items():
-            if b > LINEAR_TOLERANCE_MM:
-                warnings.append(
-                    f"segment {n!r}: the rotation is beyond the preview's linear range "
-                    f"({self.linear_range_deg[n]:.1f} deg about its pivot); the preview may be "
-                    f"off by up to {b:.1f} mm: use the exact solve")
+        disp, lm = self.exact_displacement(transforms)
+        x0 = self.model.face.points
+        if not len(self.landmark_names):
+            lm = np.zeros((0, 3))
         return LivePreview(face_pre=x0, face_post=x0 + disp, displacement=disp,
                            landmark_names=self.landmark_names, landmarks_pre=self._lm_pre,
                            landmarks_post=self._lm_pre + lm, coefficients=w,
-                           transforms=transforms, error_bound_mm=bound, warnings=warnings)
+                           transforms=transforms,
+                           error_bound_mm={n: 0.0 for n in self.segments}, warnings=warnings)
 
     def collisions(self) -> list[dict]:
         """Segments intersecting after the current moves (:func:`segment_collisions`; the

@@ -339,10 +339,11 @@ def test_live_surgery_in_paraview_matches_facefem_surgery_and_saves_its_plan(mod
     assert proc.returncode == 0, proc.stderr
     np.testing.assert_allclose(_points(tmp_path / "cli" / "face_post.vtp"), want, atol=1e-9,
                                rtol=0)
-    # a 5 degree rotation: the preview within the stated 0.5 mm of the exact solve, not equal
-    diff = np.linalg.norm(_points(tmp_path / "live_rot_preview.vtp")
-                          - _points(tmp_path / "live_rot_exact.vtp"), axis=1).max()
-    assert 1e-4 < diff < 0.5
+    # a 5 degree rotation: the preview composes the exact transforms, the full solve to
+    # round-off (it moves the face: not a trivial agreement)
+    rot = _points(tmp_path / "live_rot_preview.vtp")
+    diff = np.linalg.norm(rot - _points(tmp_path / "live_rot_exact.vtp"), axis=1).max()
+    assert diff < 1e-9 and np.abs(rot - _points(tmp_path / "live_preview.vtp")).max() > 0.1
 
 
 POSTOP_EXACT = HEADER + """
@@ -419,8 +420,9 @@ def test_bad_input_in_paraview_is_one_clear_line_and_writes_nothing(model, tmp_p
     assert out["editor_points"] == 0
     assert "maxila" in err and "maxilla" in err  # the unknown segment, and the suggestion
     assert out["plan_points"] == 0
-    # beyond the linear range: a warning suggesting Exact; the preview is still shown
-    assert "beyond the preview's linear range" in err and "exact" in err
+    # beyond the linear unit fields' range (9 degrees of the jaw): the preview, exact, no
+    # warning about it
+    assert "linear range" not in err
     assert out["far_points"] > 0
     assert {p.name for p in tmp_path.rglob("*")} - set(before) == {"script.py"}  # nothing else
 

@@ -1,9 +1,9 @@
-"""Live surgery on the small phantom: unit move fields against the full surgery solve.
+"""Live surgery on the small phantom: the preview against the full surgery solve.
 
-Translations enter the springs' targets exactly, so their superposition is the
-exact solve to round-off; a rotation's preview error is second order (halving
-the angle quarters it) and below the bound the linear-range warning uses. The
-exact solve and the saved plan reproduce ``facefem surgery`` to 1e-9 mm.
+The preview composes the exact segment transforms from the unit solves, so it is the
+exact solve to round-off at any angle; the linear unit fields' error is second order
+(halving the angle quarters it) and below their bound. The exact solve and the saved
+plan reproduce ``facefem surgery`` to 1e-9 mm.
 """
 
 from __future__ import annotations
@@ -94,33 +94,46 @@ def test_translations_superpose_exactly(live):
     assert not [w for w in live.preview().warnings if "linear range" in w]
 
 
+def _linear_differences(live) -> float:
+    """Largest |linear unit-field composition - exact| over the face, mm."""
+    ex = live.exact(check_collisions=False)
+    lin = live.model.face.points + live.compose(live.coefficients())
+    return float(np.linalg.norm(lin - ex.face_post, axis=1).max())
+
+
 @pytest.mark.parametrize("segment", ["maxilla", "mandible_body", "chin", "ramus_r"])
-def test_rotation_error_is_second_order_and_below_the_bound(live, segment):
+def test_rotations_are_exact_at_any_angle(live, segment):
+    """The preview composes the exact transforms: the full solve to round-off at 20 degrees
+    about each axis, far beyond the linear unit fields' range, whose own error is second
+    order."""
     for axis in range(3):
-        err = {}
-        for angle in (5.0, 2.5):
-            rot = [0.0, 0.0, 0.0]
-            rot[axis] = angle
-            live.set_move(segment, rotation_deg=tuple(rot))
-            err[angle] = _differences(live)
-            bound = live.preview().error_bound_mm[segment]
-            assert err[angle][0] <= bound and err[angle][1] <= bound
-        face5, face25 = err[5.0][0], err[2.5][0]
-        assert face5 > 1e-3  # a rotation is not exact
-        assert 3.8 < face5 / face25 < 4.2
-    # the 5 degree bound is below the linear range's tolerance: no warning
-    assert live.linear_range_deg[segment] > 5.0
-    assert not live.preview().warnings
-
-
-def test_jaw_hinge_error_is_second_order(jaw):
-    err = {}
+        rot = [0.0, 0.0, 0.0]
+        rot[axis] = 20.0
+        live.set_move(segment, rotation_deg=tuple(rot))
+        face, lm = _differences(live)
+        scale = np.abs(live.preview().displacement).max()
+        assert scale > 1.0 and face < 1e-9 * scale and lm < 1e-9 * scale
+        assert not [w for w in live.preview().warnings if "linear" in w]
+    lin = {}
     for angle in (5.0, 2.5):
+        live.set_move(segment, rotation_deg=(angle, 0.0, 0.0))
+        lin[angle] = _linear_differences(live)
+        assert lin[angle] <= live.error_bound_mm()[segment]
+    assert lin[5.0] > 1e-3 and 3.8 < lin[5.0] / lin[2.5] < 4.2
+    assert live.linear_range_deg[segment] > 5.0
+    assert live.preview().error_bound_mm[segment] == 0.0
+
+
+def test_jaw_hinge_is_exact(jaw):
+    for angle in (20.0, 5.0):
         jaw.set_move("mandible", hinge_deg=angle)
-        err[angle] = _differences(jaw)
-        assert err[angle][0] <= jaw.preview().error_bound_mm["mandible"]
-    assert 3.8 < err[5.0][0] / err[2.5][0] < 4.2
-    assert 3.8 < err[5.0][1] / err[2.5][1] < 4.2
+        face, lm = _differences(jaw)
+        assert face < 1e-9 and lm < 1e-9
+    lin = {}
+    for angle in (5.0, 2.5):  # the linear unit fields: second order
+        jaw.set_move("mandible", hinge_deg=angle)
+        lin[angle] = _linear_differences(jaw)
+    assert 3.8 < lin[5.0] / lin[2.5] < 4.2
     # the exact hinge move is the seed paper's jaw rotation
     model, solver = jaw.model, jaw.solver
     jaw.set_move("mandible", hinge_deg=5.0)
@@ -129,6 +142,7 @@ def test_jaw_hinge_error_is_second_order(jaw):
                          solver=solver, check_collisions=False)
     np.testing.assert_allclose(jaw.exact(check_collisions=False).face_post, ref.face_post,
                                atol=1e-12)
+    np.testing.assert_allclose(jaw.preview().face_post, ref.face_post, atol=1e-9)
 
 
 def test_zero_move_gives_zero_displacement(live):
@@ -143,13 +157,13 @@ def test_zero_move_gives_zero_displacement(live):
     np.testing.assert_array_equal(live.model.face.points, before)  # inputs untouched
 
 
-def test_beyond_the_linear_range_warns_and_suggests_exact(live):
+def test_beyond_the_linear_range_the_preview_stays_exact(live):
     limit = live.linear_range_deg["chin"]
-    live.set_move("chin", rotation_deg=(0.0, 0.0, 0.99 * limit))
+    live.set_move("chin", rotation_deg=(0.0, 0.0, 2.0 * limit))
     assert not [w for w in live.preview().warnings if "linear range" in w]
-    live.set_move("chin", rotation_deg=(0.0, 0.0, 1.01 * limit))
-    (msg,) = [w for w in live.preview().warnings if "linear range" in w]
-    assert "'chin'" in msg and "exact" in msg
+    face, lm = _differences(live)
+    assert face < 1e-9 and lm < 1e-9
+    assert live.error_bound_mm()["chin"] > 0.5  # what the linear unit fields would miss
 
 
 @pytest.fixture(scope="module")
