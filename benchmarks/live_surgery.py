@@ -15,11 +15,12 @@ temporary folder first), in one process:
    one plain BLAS matrix-vector product over the same stacked fields, and
    against the exact solve of the same move (``LiveSurgery.exact``, the
    factorisation reused; with and without the collision test).
-3. Preview vs exact, per segment: a 5 mm advancement (-y), rotations of 5 and
-   2.5 degrees about x, y and z through the pivot, and the jaw's opening of 5
-   and 2.5 degrees: largest difference over the face and at the soft-tissue
-   landmarks (mm), the 5/2.5 ratio (4 for a quadratic error), and the bound on
-   the error of the springs' targets that the linear-range warning uses.
+3. Against the exact solve, per segment: a 5 mm advancement (-y), rotations of 5
+   and 2.5 degrees about x, y and z through the pivot, and the jaw's opening of 5
+   and 2.5 degrees: the preview's largest difference over the face (it composes
+   the exact transforms: round-off), and the linear unit fields' over the face
+   and at the soft-tissue landmarks (mm), their 5/2.5 ratio (4 for a quadratic
+   error), and the bound on the error of the springs' targets.
 
 Run: ``.venv/bin/python benchmarks/live_surgery.py [--model DIR]`` (about 3
 minutes with a model; 90 s more to build one); replaces its section of
@@ -65,13 +66,17 @@ def _model_dir(arg):
 
 
 def _diff(live, exact):
-    """Largest preview - exact difference over the face and at the soft landmarks, mm."""
+    """Largest difference to the exact solve over the face and at the soft landmarks, mm:
+    of the preview (the exact composition) and of the linear unit fields."""
     pv = live.preview()
     face = float(np.linalg.norm(pv.face_post - exact.face_post, axis=1).max())
     soft = {r["landmark"]: r["post_mm"] for r in exact.landmarks if r["kind"] == "soft"}
-    lm = max((float(np.linalg.norm(pv.landmarks_post[i] - soft[n]))
+    w = live.coefficients()
+    lin = live.model.face.points + live.compose(w)
+    lin_lm = pv.landmarks_pre + (w @ live._lm_stack).reshape(-1, 3)
+    lm = max((float(np.linalg.norm(lin_lm[i] - soft[n]))
               for i, n in enumerate(pv.landmark_names)), default=0.0)
-    return face, lm, pv
+    return face, float(np.linalg.norm(lin - exact.face_post, axis=1).max()), lm
 
 
 def accuracy(live, segment, *, hinge=False):
@@ -82,9 +87,9 @@ def accuracy(live, segment, *, hinge=False):
         live.reset()
         live.set_move(segment, **move)
         ex = live.exact(check_collisions=False)
-        face, lm, pv = _diff(live, ex)
-        rows.append({"move": label, "face": face, "landmarks": lm,
-                     "bound": pv.error_bound_mm[segment],
+        exact, face, lm = _diff(live, ex)
+        rows.append({"move": label, "exact": exact, "face": face, "landmarks": lm,
+                     "bound": live.error_bound_mm()[segment],
                      "max_disp": float(np.linalg.norm(ex.displacement, axis=1).max())})
 
     run("advance 5 mm", translation_mm=(0.0, -5.0, 0.0))
@@ -172,7 +177,7 @@ def main():
         f"  compose(w, out): {1e3 / rate['compose']:.3f} ms ({rate['compose']:.0f} /s); bound "
         f"(plain BLAS matvec w @ U) {1e3 / rate['bound']:.3f} ms, ratio "
         f"{rate['bound'] / rate['compose']:.2f}x",
-        f"  preview() with landmarks, exact bone transforms and warnings: "
+        f"  preview() (the exact composition) with landmarks, bone transforms and warnings: "
         f"{1e3 / rate['preview']:.2f} ms ({rate['preview']:.0f} /s)",
         f"  exact solve of the same move (factorisation reused): {t_exact:.2f} s without the "
         f"collision test = {t_exact * rate['compose']:.0f}x compose; with it "
@@ -182,8 +187,10 @@ def main():
                     for n in cut.segments)
         + f", mandible {jaw.linear_range_deg['mandible']:.1f} deg "
         f"(lever {jaw.lever_mm['mandible']:.0f} mm)",
-        "preview vs exact (mm): max over the face | max at the soft-tissue landmarks | "
-        "target-error bound | max face displacement; ratio = 5 deg / 2.5 deg",
+        "preview() (the exact composition) vs the exact solve, max over the face (mm) || the "
+        "linear unit fields (compose of coefficients) vs the exact solve: max over the face | "
+        "max at the soft-tissue landmarks | target-error bound | max face displacement; "
+        "ratio = 5 deg / 2.5 deg",
     ]
     for label, live, seg, rows in acc:
         lines.append(f"  {label} (pivot {np.round(live.pivots[seg], 1).tolist()} mm):")
@@ -193,10 +200,12 @@ def main():
                 prev = rows[i - 1]
                 ratio = (f"  ratio face {prev['face'] / r['face']:.2f}, landmarks "
                          f"{prev['landmarks'] / max(r['landmarks'], 1e-300):.2f}")
-            lines.append(f"    {r['move']:16s} {r['face']:.2e} | {r['landmarks']:.2e} | "
-                         f"{r['bound']:.2e} | {r['max_disp']:.2f}{ratio}")
+            lines.append(f"    {r['move']:16s} {r['exact']:.1e} || {r['face']:.2e} | "
+                         f"{r['landmarks']:.2e} | {r['bound']:.2e} | {r['max_disp']:.2f}{ratio}")
     worst = max(r["face"] / r["bound"] for *_, rows in acc for r in rows if r["bound"] > 0)
-    lines.append(f"largest measured face difference / bound over all rotations: {worst:.2f}")
+    lines.append(f"linear unit fields: largest measured face difference / bound over all "
+                 f"rotations: {worst:.2f}; preview (exact composition): largest difference "
+                 f"{max(r['exact'] for *_, rows in acc for r in rows):.1e} mm")
     load1 = os.getloadavg()[0]
     lines.append(f"load average (1 min) at start {load0:.1f}, at end {load1:.1f} (2 shared cores)")
     print("\n".join(lines))
