@@ -308,9 +308,15 @@ class LiveSurgery:
                              "(springs)")
         self.model, self.use_boundary = model, bool(use_boundary)
         face, tissue = model.face, model.tissue
+        basis = None  # the model's surgery basis: its unit solves, no factorisation
+        if solver is None and self.use_boundary and self.cut_plan.spring_target == "node":
+            from ._basis import basis_of_model
+
+            basis, _ = basis_of_model(model)
         self._realised = realise_plan(self.cut_plan, model.skull.points, model.skull.triangles,
                                       model.skull_segment, condylar_axis=model.condylar_axis,
-                                      soft_landmarks=face.landmarks)
+                                      soft_landmarks=face.landmarks,
+                                      hard_landmarks=None if basis is None else basis.hard())
         self.skull = self._realised.skull
         self.refs = self._realised.refs
         self.warnings = list(model.warnings) + list(self._realised.warnings)
@@ -335,13 +341,16 @@ class LiveSurgery:
             self._axis = {"left": self.refs["condyle_l"].tolist(),
                           "right": self.refs["condyle_r"].tolist()}
 
-        self.solver = solver if solver is not None else FaceSolver(face, tissue,
-                                                                   use_boundary=use_boundary)
         t0 = time.perf_counter()
         target = self.cut_plan.spring_target
         p = tissue.point if target == "node" else tissue.anchor
         spring_seg = self.skull.segment_of(tissue.anchor, tissue.segment) if len(tissue.k) \
             else np.zeros(0, np.int64)
+        grouping = None if basis is None else basis.grouping(spring_seg)
+        self.solver = solver
+        if solver is None and grouping is None:
+            self.solver = FaceSolver(face, tissue, use_boundary=use_boundary)
+        self.from_basis = grouping is not None
         g_n = len(self.segments)
         rhs = np.zeros((len(tissue.k), 4 * g_n))
         self.lever_mm: dict[str, float] = {}
@@ -355,12 +364,17 @@ class LiveSurgery:
             self.lever_mm[name] = float(np.linalg.norm(rel, axis=1).max()) if len(rel) else 0.0
             self._hinge_lever[name] = float(np.linalg.norm(p[on] - mid, axis=1).max()) \
                 if len(rel) and mid is not None else 0.0
-        coeffs = self.solver.solve_springs(rhs) if g_n else np.zeros((self.solver.ndof, 0))
         self.landmark_names, self._lm_pre, lm_uv, _ = landmark_uv(face)
         self.landmark_names = tuple(self.landmark_names)
-        scalar = {"face": self.solver.vertex_values(coeffs),
-                  "landmarks": np.asarray(self.solver.evaluate(coeffs, lm_uv)).reshape(
-                      len(lm_uv), 4 * g_n) if len(lm_uv) else np.zeros((0, 4 * g_n))}
+        if grouping is not None:
+            scalar = _from_basis(basis, grouping, [self.skull.names.index(n)
+                                                   for n in self.segments],
+                                 [self.pivots[n] for n in self.segments], face.n_points)
+        else:
+            coeffs = self.solver.solve_springs(rhs) if g_n else np.zeros((self.solver.ndof, 0))
+            scalar = {"face": self.solver.vertex_values(coeffs),
+                      "landmarks": np.asarray(self.solver.evaluate(coeffs, lm_uv)).reshape(
+                          len(lm_uv), 4 * g_n) if len(lm_uv) else np.zeros((0, 4 * g_n))}
         eye = np.eye(3)
         out = {}
         for key, vals in scalar.items():
@@ -616,6 +630,27 @@ class LiveSurgery:
         reports them."""
         return simulate_model(self.model, self.plan(), use_boundary=self.use_boundary,
                               solver=self.solver, check_collisions=check_collisions)
+
+
+def _from_basis(basis, grouping: Mapping[int, int], segment_ids: Sequence[int],
+                pivots: Sequence[np.ndarray], n_vertices: int) -> dict[str, np.ndarray]:
+    """The sessions's scalar fields (phi_g, psi_g about the pivot c_g) from the surgery
+    basis's regions r of each segment: phi_g = sum phi_r, psi_g = sum psi_r + phi_r (c_r -
+    c_g)^T, since p - c_g = (p - c_r) + (c_r - c_g)."""
+    out = {}
+    for key, vals in (("face", basis.coeffs[:n_vertices]), ("landmarks",
+                                                            basis.landmark_values)):
+        f = np.zeros((len(vals), 4 * len(segment_ids)))
+        for g, (sid, c) in enumerate(zip(segment_ids, pivots, strict=True)):
+            for r, gid in grouping.items():
+                if gid != sid:
+                    continue
+                phi = vals[:, 4 * r]
+                f[:, 4 * g] += phi
+                f[:, 4 * g + 1: 4 * g + 4] += vals[:, 4 * r + 1: 4 * r + 4] + np.outer(
+                    phi, basis.centre[r] - c)
+        out[key] = f
+    return out
 
 
 def _describe(mv: SegmentMove) -> str:

@@ -169,3 +169,27 @@ def test_the_cli_uses_the_basis_and_writes_what_the_full_solve_writes(built, tmp
     post = polydata_to_arrays(read_vtp(out / "face_post.vtp"))["points"]
     full = S.simulate_model(model, "lefort1_advancement", solver=solver)
     assert np.abs(post - full.face_post).max() < 1e-9
+
+
+@pytest.mark.parametrize("cuts", [["lefort1", "bsso", {"preset": "genioplasty",
+                                                       "segment": "mandible_body"}], []])
+def test_live_surgery_from_the_basis_equals_the_full_solve(built, cuts):
+    """A live session on a model with a basis takes its unit solves from it (no
+    factorisation); its preview is the full solve of the same moves to round-off."""
+    folder, model, solver, _, _ = built
+    live = S.LiveSurgery(model, cuts)
+    assert live.from_basis and live.solver is None
+    if cuts:
+        live.set_move("maxilla", translation_mm=(0.5, -3.0, 1.0), rotation_deg=(12.0, -4.0, 2.0))
+        live.set_move("chin", translation_mm=(0.0, -2.0, 0.0), rotation_deg=(0.0, 0.0, 15.0))
+        live.set_move("mandible_body", rotation_deg=(-6.0, 0.0, 0.0))
+    else:
+        live.set_move("mandible", hinge_deg=12.0, translation_mm=(0.0, -1.0, 0.0))
+    pv = live.preview()
+    full = S.simulate_model(model, live.plan(), solver=solver, check_collisions=False)
+    scale = np.abs(full.displacement).max()
+    assert scale > 2.0
+    assert np.abs(pv.face_post - full.face_post).max() < 1e-9 * scale
+    soft = _soft(full)
+    lm = dict(zip(pv.landmark_names, pv.landmarks_post, strict=True))
+    assert max(np.abs(lm[k] - soft[k]).max() for k in lm) < 1e-9 * scale
