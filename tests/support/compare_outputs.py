@@ -160,7 +160,12 @@ def compare_file(old: Path, new: Path, roots: tuple[Path, Path], atol: float) ->
             def arrays(z):
                 return {k: str(z[k][()]) if z[k].dtype.kind == "U" else z[k] for k in z.files}
 
-            _compare_arrays(arrays(za), arrays(zb), atol, out)
+            # float64 unit solves (the surgery basis): a BLAS with another thread count
+            # rounds the last bits differently; 1e-12 of each array's largest value
+            xa, xb = arrays(za), arrays(zb)
+            tol = max([atol] + [1e-12 * float(np.abs(v).max()) for v in xa.values()
+                                if isinstance(v, np.ndarray) and v.dtype.kind == "f" and v.size])
+            _compare_arrays(xa, xb, tol, out)
     elif suf == ".fau":
         from pipeline.facs import AULibrary
 
