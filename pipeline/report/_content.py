@@ -23,7 +23,7 @@ from .._progress import Progress, report, scaled
 from .._version import __version__
 from ..errors import FaceFEMError
 from ..facs import EMOTIONS, AULibrary, landmark_table, model_au_library
-from ..model import HeadModel
+from ..model import FaceSolver, HeadModel
 from ..surgery import SurgeryPlan, SurgeryResult, postop_model, simulate_model
 
 __all__ = ["PlanOutcome", "simulate_plans", "report_data", "plan_in_words", "command_roles",
@@ -99,17 +99,21 @@ def simulate_plans(model: HeadModel, plans: Sequence[SurgeryPlan], *,
         try:
             report(step, 0.0, f"{plan.name}: the surgery solve")
             res = simulate_model(model, plan, solver=solver)
-            solver = res.solver
             out.result = res
             if expressions:
                 report(step, 0.4, f"{plan.name}: post-operative action units")
+                if solver is None:  # one factorisation for every plan's action units (the
+                    # plan itself may have come from the surgery basis without one)
+                    solver = res.solver or FaceSolver(model.face, model.tissue)
                 post = postop_model(res, model)
-                out.library_post, *_ = model_au_library(post, solver=res.solver,
+                out.library_post, *_ = model_au_library(post, solver=solver,
                                                         progress=scaled(step, 0.4, 0.9))
                 out.landmarks_post = {k: v.tolist() for k, v in post.landmarks.items()}
                 if lib_pre is None:
                     report(step, 0.9, "pre-operative action units")
-                    lib_pre, *_ = model_au_library(model, solver=res.solver)
+                    lib_pre, *_ = model_au_library(model, solver=solver)
+            elif solver is None:
+                solver = res.solver
         except FaceFEMError as exc:
             out.result, out.library_post, out.error = None, None, str(exc)
         out.seconds = time.perf_counter() - t0
@@ -275,7 +279,7 @@ def report_data(model: HeadModel, outcomes: Sequence[PlanOutcome], lib_pre: AULi
                 "notes": [w[len("note: "):] for w in res.warnings if w.startswith("note:")],
                 "collisions": len(res.collisions),
                 "held_rigid_nodes": int(np.count_nonzero(res.solver.boundary))
-                if res.solver is not None else None,
+                if res.solver is not None else _held(model),
             })
             if lib_pre is not None and o.library_post is not None:
                 entry["expressions"] = _expression_rows(
@@ -339,3 +343,8 @@ def command_roles(argv: Sequence[str], paths: Mapping[str, str]) -> list[str]:
         out.append(f"<{role}>" if role else a)
     return out
 
+
+def _held(model: HeadModel) -> int | None:
+    """The rigid face nodes of a model (what a solve with its boundary conditions holds)."""
+    b = None if model.tissue is None else model.tissue.boundary
+    return None if b is None else int(np.count_nonzero(b))

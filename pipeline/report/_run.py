@@ -238,13 +238,18 @@ def report_for_surgery(model_dir: str | os.PathLike, run: dict[str, Any],
     model = read_model(model_dir)
     post = postop_model(res, model)
     lib_path = model_files(postop_folder)["au_library"] if postop_folder else None
+    solver = res.solver
+    if solver is None and (lib_path is None or model.au_library is None):
+        from ..model import FaceSolver  # the plan came from the surgery basis
+
+        solver = FaceSolver(model.face, model.tissue)
     if lib_path is not None:
         lib_post = AULibrary.load(lib_path)
     else:
-        lib_post, *_ = model_au_library(post, solver=res.solver)
+        lib_post, *_ = model_au_library(post, solver=solver)
     lib_pre = model.au_library
     if lib_pre is None:
-        lib_pre, *_ = model_au_library(model, solver=res.solver)
+        lib_pre, *_ = model_au_library(model, solver=solver)
     plan = res.realised.plan
     outcome = PlanOutcome(plan, result=res, library_post=lib_post,
                           landmarks_post={k: v.tolist() for k, v in post.landmarks.items()},

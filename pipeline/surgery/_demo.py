@@ -48,8 +48,13 @@ def run_surgery_demo(model_dir: str | os.PathLike, out_dir: str | os.PathLike, *
     """
     out = Path(out_dir)
     summary: dict[str, Any] = {}
+    solver, model = None, None
     for plan in plans:
         run = run_surgery(model_dir, plan, out / plan)
+        if model is None:
+            from ._run import read_surgery_model
+
+            model = read_surgery_model(model_dir)
         res = run["result"]
         entry = {"warnings": run["warnings"], "max_face_displacement_mm":
                  run["summary"]["max_face_displacement_mm"],
@@ -63,10 +68,16 @@ def run_surgery_demo(model_dir: str | os.PathLike, out_dir: str | os.PathLike, *
             if acts:
                 post_mus, _ = move_muscles(mus, res.skull, res.realised.segment_transforms(),
                                            res.face_pre, res.displacement)
-                pre = expression_displacement(res.solver, res.face_pre, mus, acts)
-                post = expression_displacement(res.solver, res.face_post, post_mus, acts)
+                if solver is None:  # the plan may have come from the surgery basis
+                    solver = res.solver
+                    if solver is None:
+                        from ..model import FaceSolver
+
+                        solver = FaceSolver(model.face, model.tissue)
+                pre = expression_displacement(solver, res.face_pre, mus, acts)
+                post = expression_displacement(solver, res.face_post, post_mus, acts)
                 tris = res.face_triangles
-                uv = res.solver.face.uv
+                uv = solver.face.uv
                 for name, pts, d in (("smile_pre", res.face_pre, pre),
                                      ("smile_post", res.face_post, post)):
                     write_vtp(pts, out / plan / f"{name}.vtp", triangles=tris,
