@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import platform
 import re
 import sys
@@ -64,7 +65,9 @@ def main() -> None:
     total = tim["total"]
     voxel = min(ph.ct.spacing)
     out(f"phantom {args.size}: CT {ph.ct.shape} at {voxel:g} mm, cryo {ph.cryo.array.shape[:3]} "
-        f"(made in {t_phantom:.1f} s, not counted)")
+        f"(made in {t_phantom:.1f} s, not counted: a fixed workload, 12.2 s on a quiet "
+        f"machine, so it shows the machine's load)")
+    out(f"load average (1 min) {os.getloadavg()[0]:.1f} (2 cores shared)")
     out(f"machine: {platform.machine()}, {platform.python_version()}, "
         f"{datetime.date.today().isoformat()}")
     out("")
