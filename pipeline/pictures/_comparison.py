@@ -21,6 +21,21 @@ UNIT_COLOURS = ((0.80, 0.80, 0.80), (0.55, 0.71, 0.85), (0.99, 0.75, 0.44),
                 (0.98, 0.90, 0.55), (0.60, 0.85, 0.80))
 
 
+def panel_sheet(panels, panel: tuple[int, int], title: str, below: int, *, head: int = 34):
+    """A white sheet with the title, the rendered ``panels`` ((caption, image) pairs) side
+    by side with their captions, and ``below`` pixels of room under them; (image, draw)."""
+    from PIL import Image, ImageDraw
+
+    font, small = _font(17), _font(14)
+    canvas = Image.new("RGB", (panel[0] * len(panels), head + panel[1] + 26 + below), "white")
+    draw = ImageDraw.Draw(canvas)
+    draw.text((10, 8), title, fill=(20, 20, 20), font=font)
+    for k, (cap, img) in enumerate(panels):
+        canvas.paste(Image.fromarray(img), (k * panel[0], head))
+        draw.text((k * panel[0] + 10, head + panel[1] + 4), cap, fill=(40, 40, 40), font=small)
+    return canvas, draw
+
+
 def render_comparison(points, triangles, signed_distance, unit, path: str | os.PathLike, *,
                       unit_names: Sequence[str], table: Mapping[str, Mapping] | None = None,
                       title: str = "", clim_mm: float | None = None,
@@ -47,7 +62,6 @@ def render_comparison(points, triangles, signed_distance, unit, path: str | os.P
         at least 2 mm, the usual clinical threshold, so that a small difference looks small).
     """
     from matplotlib.colors import ListedColormap
-    from PIL import Image, ImageDraw
 
     pts = np.asarray(points, float)
     tris = np.asarray(triangles, np.int64)
@@ -71,19 +85,13 @@ def render_comparison(points, triangles, signed_distance, unit, path: str | os.P
         panels.append(("signed distance, frontal", imgs["frontal"]))
         panels.append(("signed distance, right profile", imgs["right_profile"]))
 
-    font, small = _font(17), _font(14)
+    small = _font(14)
     head = 34
     rows = list((table or {}).items())
     row_h = 20
     legend_h = 24
     table_h = (len(rows) + 2) * row_h + 10 if rows else 0
-    w, h = panel[0] * len(panels), head + panel[1] + 26 + legend_h + table_h
-    canvas = Image.new("RGB", (w, h), "white")
-    draw = ImageDraw.Draw(canvas)
-    draw.text((10, 8), title, fill=(20, 20, 20), font=font)
-    for k, (cap, img) in enumerate(panels):
-        canvas.paste(Image.fromarray(img), (k * panel[0], head))
-        draw.text((k * panel[0] + 10, head + panel[1] + 4), cap, fill=(40, 40, 40), font=small)
+    canvas, draw = panel_sheet(panels, panel, title, legend_h + table_h, head=head)
     # the units' colour key
     x, y = 10, head + panel[1] + 26
     for code, name in enumerate(unit_names, start=1):

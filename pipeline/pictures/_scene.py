@@ -54,6 +54,12 @@ STANDARD_VIEWS = (
 )
 
 
+def _label_format(clim) -> str:
+    """Colour-bar labels with enough decimals that its five labels differ."""
+    span = 2.0 if clim is None else abs(float(clim[1]) - float(clim[0]))
+    return "%.1f" if span >= 2.0 else "%.2f" if span >= 0.2 else "%.3f"
+
+
 def view(name: str) -> View:
     """The standard view called ``name``."""
     for v in STANDARD_VIEWS:
@@ -162,7 +168,8 @@ class Scene:
                         "title": layer.bar_title, "vertical": True, "color": "black",
                         "position_x": 0.80, "position_y": 0.12, "width": 0.1,
                         "height": 0.76, "title_font_size": 14, "label_font_size": 12,
-                        "n_labels": 5, "fmt": "%.1f", "font_family": "arial"}
+                        "n_labels": 5, "fmt": _label_format(layer.clim),
+                        "font_family": "arial"}
                     bar_done = True
             else:
                 kw["color"] = layer.color

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._comparison import panel_sheet
 from ._expressions import _font
 from ._render import save_png
 from ._scene import Layer, Scene, view
@@ -33,7 +34,6 @@ def render_uncertainty(points, triangles, postop_band, path: str | os.PathLike, 
     table, smile_table : mapping unit -> numbers, optional
         ``band90_mean_mm``, ``band90_max_mm``, ``std_max_mm`` per unit.
     """
-    from PIL import Image, ImageDraw
 
     pts = np.asarray(points, float)
     tris = np.asarray(triangles, np.int64)
@@ -57,17 +57,11 @@ def render_uncertainty(points, triangles, postop_band, path: str | os.PathLike, 
                          clim=(0.0, clim(smile_band)), bar_title="band (mm)"))
             panels.append(("post-operative smile, 90 % band", sc.render([front])["frontal"]))
 
-    font, small = _font(17), _font(14)
+    small = _font(14)
     head, row_h = 34, 20
     rows = list((table or {}).items())
     table_h = (len(rows) + 2) * row_h + 10 if rows else 0
-    w, h = panel[0] * len(panels), head + panel[1] + 26 + table_h
-    canvas = Image.new("RGB", (w, h), "white")
-    draw = ImageDraw.Draw(canvas)
-    draw.text((10, 8), title, fill=(20, 20, 20), font=font)
-    for k, (cap, img) in enumerate(panels):
-        canvas.paste(Image.fromarray(img), (k * panel[0], head))
-        draw.text((k * panel[0] + 10, head + panel[1] + 4), cap, fill=(40, 40, 40), font=small)
+    canvas, draw = panel_sheet(panels, panel, title, table_h, head=head)
     if rows:
         cols = [("unit", 10), ("face: band mean", 150), ("band max", 290), ("SD max", 390),
                 ("smile: band mean", 500), ("band max", 650)]
