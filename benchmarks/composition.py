@@ -212,7 +212,8 @@ def main():
         f"({pre['ndof']} DOFs), {pre['render_vertices']} render vertices, {pre['fields']} "
         f"fields, {pre['n_rhs']} right-hand sides",
         f"  run_au_library(model_dir), whole stage incl. writing: {pre['library_s']:.2f} s "
-        f"(target < 10 s) = {pre['library_s'] / pre['factor_s']:.1f}x the factorisation",
+        f"(targets: < 10 s, issue #6; < 5 s, issue #18) = "
+        f"{pre['library_s'] / pre['factor_s']:.1f}x the factorisation",
         "  stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()),
         f"  writing {write_s:.2f} s; au_library.vtp + emotions/ with zlib {zlib_s:.2f} s "
         f"({emo_bytes / 1e6:.0f} MB), with LZ4 {pre['lz4_write_s']:.2f} s "
