@@ -41,11 +41,61 @@ from ._distance import border_edges, signed_distance
 from ._statistics import distance_statistics
 from ._units import UNIT_CODES, UNITS, aesthetic_units
 
-__all__ = ["Comparison", "compare_surfaces"]
+__all__ = ["Comparison", "align_region", "compare_surfaces"]
 
 #: Landmarks surgery does not move (used first for the start of the alignment).
 UPPER_FACE_LANDMARKS = ("glabella", "nasion", "endocanthion_l", "endocanthion_r",
                         "exocanthion_l", "exocanthion_r", "pronasale")
+
+
+def align_region(points, target_points, target_triangles, landmarks: Mapping[str, Any],
+                 target_landmarks: Mapping[str, Any], *, trim: float = 0.9,
+                 target_normals=None, centroid_of=None) -> tuple[str, Alignment]:
+    """Steps 2 and 3 of :func:`compare_surfaces`: the starts and the ICP of a region.
+
+    Parameters
+    ----------
+    points : (S, 3) array_like
+        The region to align (mm), e.g. the predicted face's stable region.
+    target_points, target_triangles : (T, 3) array_like
+        The target surface.
+    landmarks, target_landmarks : mapping name -> (3,)
+        Of the surface the region belongs to, and of the target.
+    trim : float
+        The ICP's kept fraction of pairs.
+    target_normals : (T, 3) array_like, optional
+        Default: from the triangles.
+    centroid_of : (N, 3) array_like, optional
+        Points whose centroid the "centroids" start moves onto the target's (default
+        ``points``).
+
+    Returns
+    -------
+    (start, Alignment)
+        The start's name and the ICP run (source -> target) that ends closest.
+    """
+    p = np.asarray(points, float)
+    tp = np.asarray(target_points, float)
+    tt = np.asarray(target_triangles, np.int64)
+    tn = vertex_normals(tp, tt, degenerate="zero") if target_normals is None else \
+        np.asarray(target_normals, float)
+    border = np.zeros(len(tp), bool)
+    border[border_edges(tt).ravel()] = True
+    c = np.asarray(p if centroid_of is None else centroid_of, float).mean(0)
+    starts = [("identity", RigidTransform.identity()),
+              ("centroids", RigidTransform(np.eye(3), tp.mean(0) - c))]
+    common = [k for k in sorted(landmarks) if k in target_landmarks]
+    upper = [k for k in common if k in UPPER_FACE_LANDMARKS]
+    for use in (upper, common):
+        if len(use) >= 3:
+            try:
+                fit = kabsch([landmarks[k] for k in use], [target_landmarks[k] for k in use])
+            except InputError:  # collinear: try the next set
+                continue
+            starts = [(f"landmarks ({', '.join(use)})", fit)]  # the landmarks decide
+            break
+    runs = [(name, icp(p, tp, tn, initial=t0, border=border, trim=trim)) for name, t0 in starts]
+    return min(runs, key=lambda r: r[1].median_mm)
 
 
 @dataclass
@@ -210,29 +260,11 @@ def compare_surfaces(predicted, target, *, landmarks: Mapping[str, Any] | None =
                          f"stable region (forehead, nose bridge); the alignment needs at least "
                          f"{max(3 * int(min_points), 30)}")
 
-    # 2. the starts: the identity, the centroids, the landmarks when both have them
-    tn = vertex_normals(tp, tt, degenerate="zero")
-    be = border_edges(tt)
-    border = np.zeros(len(tp), bool)
-    border[be.ravel()] = True
-    starts = [("identity", RigidTransform.identity()),
-              ("centroids", RigidTransform(np.eye(3), tp.mean(0) - pp.mean(0)))]
-    common = [k for k in names if k in target.landmarks]
-    upper = [k for k in common if k in UPPER_FACE_LANDMARKS]
-    for use in (upper, common):
-        if len(use) >= 3:
-            try:
-                fit = kabsch([lms[k] for k in use], [target.landmarks[k] for k in use])
-            except InputError:  # collinear: try the next set
-                continue
-            starts = [(f"landmarks ({', '.join(use)})", fit)]  # the landmarks decide
-            break
-
-    # 3. ICP of the stable region from each start; the closest fit wins
+    # 2.-3. the starts and the ICP of the stable region
     report(progress, 0.15, "aligning the stable region (forehead, nose bridge)")
-    runs = [(name, icp(pp[stable], tp, tn, initial=t0, border=border, trim=trim))
-            for name, t0 in starts]
-    start, al = min(runs, key=lambda r: r[1].median_mm)
+    tn = vertex_normals(tp, tt, degenerate="zero")
+    start, al = align_region(pp[stable], tp, tt, lms, target.landmarks, trim=trim,
+                             target_normals=tn, centroid_of=pp)
     move = al.transform
 
     # 4. signed distance (target normals outwards, as the predicted face's)
