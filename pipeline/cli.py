@@ -346,6 +346,65 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from ._progress import progress_bar
+    from .pictures import render_comparison, render_fit_landmarks
+    from .validation import FIT_FILES, UNITS, run_fit
+
+    options = {"surface_sd_mm": args.surface_sd, "landmark_sd_mm": args.landmark_sd,
+               "max_sd": args.max_sd, "max_points": args.max_points}
+    out = Path(args.output)
+    kind = "emotions" if args.emotions else "aus"
+    with progress_bar("fit", enabled=not args.quiet) as progress:
+        res = run_fit(args.model, args.target, out, landmarks=args.landmarks, kind=kind,
+                      sided=args.sided, progress=scaled(progress, 0.0, 0.85), **options)
+        fit, face, doc = res["fit"], res["face"], res["document"]
+        if not args.no_picture:
+            progress(0.85, "the picture")
+            title = (f"{Path(args.model).name} fitted to {Path(args.target).name}: "
+                     f"RMS {_rms_line(doc)}")
+            if res["kind"] == "surface":
+                render_comparison(face.points, face.triangles, face.point_data["residual_mm"],
+                                  face.point_data["unit"], out / FIT_FILES["png"],
+                                  unit_names=UNITS,
+                                  table={k: v["after"] for k, v in doc["units"].items()},
+                                  title=title + "; + the fit lies outside the target")
+            else:
+                render_fit_landmarks(face.points, face.triangles,
+                                     face.point_data["displacement"], out / FIT_FILES["png"],
+                                     residuals=doc["landmark_residuals_mm"], title=title)
+            progress(1.0, "done")
+    for note in fit.notes:
+        print(f"note: {note}", file=sys.stderr)
+    if not args.quiet:
+        ident = fit.identifiability
+        print(f"fit to a {res['kind']} target: {fit.iterations} rounds"
+              f"{'' if fit.converged else ' (not converged)'}; RMS {_rms_line(doc)}")
+        print(f"{'variable':10s} {'weight':>7s} {'+/-':>6s}  status")
+        for name, info in doc["identifiability"]["variables"].items():
+            w = fit.weights.get(name, 0.0)
+            if info["status"] not in ("separable", "opposite") and w == 0.0:
+                continue
+            se = fit.standard_error.get(name if name in ident.separable else
+                                        next((k for k, (o, _) in ident.opposite.items()
+                                              if o == name), name))
+            print(f"{_variable(name, kind):10s} {w:7.3f} "
+                  f"{'' if se is None else f'{se:6.3f}':>6s}  {info['status']}")
+        files = [f for k, f in FIT_FILES.items() if k != "png" or not args.no_picture]
+        print(f"written: {', '.join(str(out / f) for f in files)}")
+    return 0
+
+
+def _variable(name: str, kind: str) -> str:
+    return f"AU{name}" if kind == "aus" else name
+
+
+def _rms_line(doc) -> str:
+    before, after = doc["rms_before_mm"], doc["rms_after_mm"]
+    return ", ".join(f"{k} {before[k]:.2f} -> {after[k]:.2f} mm" for k in after
+                     if before.get(k) is not None and after[k] is not None)
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     from ._progress import progress_bar
     from .report import check_report_inputs, run_report
@@ -631,6 +690,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_compare)
 
+    p = sub.add_parser("fit", help="the AU (or emotion) weights that best explain a target "
+                                   "face (surface or landmarks): an expression file")
+    p.add_argument("model", help="model folder with its AU library ('facefem run')")
+    p.add_argument("target", help="target surface (.vtp, .stl, .ply, .obj; mm) or landmark "
+                                  "file (.json, .csv, .mrk.json; LPS mm)")
+    p.add_argument("-o", "--output", required=True,
+                   help="output folder: fit_expression.json, fit.json, fit.vtp, fit.png")
+    p.add_argument("--landmarks", help="the target's landmarks (JSON, CSV, Slicer markups), "
+                                       "fitted with a target surface")
+    p.add_argument("--emotions", action="store_true",
+                   help="fit the six emotions' weights instead of the AUs'")
+    p.add_argument("--sided", action="store_true",
+                   help="left and right AUs apart (12L, 12R); also fits the wink (AU46)")
+    p.add_argument("--surface-sd", type=float, default=0.3, metavar="MM",
+                   help="noise of the target surface along its normal (default 0.3 mm)")
+    p.add_argument("--landmark-sd", type=float, default=1.0, metavar="MM",
+                   help="noise of each landmark coordinate (default 1 mm)")
+    p.add_argument("--max-sd", type=float, default=0.05, metavar="SD",
+                   help="fit only the weights the target determines to this standard "
+                        "deviation at that noise (default 0.05); the others are folded into "
+                        "them, and the notes say how")
+    p.add_argument("--max-points", type=int, default=20000, metavar="N",
+                   help="surface points paired each way (default 20000; a weight's standard "
+                        "deviation falls as 1/sqrt(N))")
+    p.add_argument("--no-picture", action="store_true")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=_cmd_fit)
+
     p = sub.add_parser("report", help="preview report (HTML + PDF) of one or more surgery plans")
     p.add_argument("model", help="model folder from 'facefem run' (or its model.facefem)")
     p.add_argument("plans", nargs="+", metavar="PLAN",
@@ -685,6 +772,7 @@ _INPUTS_AND_OUTPUT = {
     "report": (("model", "plans"), "output"),
     "batch": (("manifest",), "output"),
     "compare": (("predicted", "target", "landmarks"), "output"),
+    "fit": (("model", "target", "landmarks"), "output"),
 }
 
 
@@ -757,7 +845,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 #: holds its own lock.
 _OUTPUT_FOLDER = {c: "output" for c in ("phantom", "demo", "run", "acquire", "register",
                                          "edges", "rangescan", "skull", "segment", "surgery",
-                                         "report", "compare")} | {"tissue": "model",
+                                         "report", "compare", "fit")} | {"tissue": "model",
                                                               "library": "model"}
 
 
