@@ -3,6 +3,10 @@
 ``require(name, ok)``: a test that needs a system component calls it; when
 the component is missing the test is skipped on a developer machine but
 *fails* under ``CI=true`` (skipping is not passing).
+
+``small_model``: the small phantom and its model from the whole chain (3000 face
+vertices, with the AU library), built once per session for the tests that need a real
+model folder (the bad-input catalogue copies it; the fit tests read it).
 """
 
 from __future__ import annotations
@@ -74,3 +78,18 @@ def readme_run(tmp_path_factory):
         os.chdir(old)
     scope["stdout"] = out.getvalue()
     return work, scope
+
+
+@pytest.fixture(scope="session")
+def small_model(tmp_path_factory):
+    """The small phantom (seed 0; ``phantom``: name -> file, as ``write_phantom`` gives)
+    and ``model``, the folder ``facefem run`` makes of it (3000 face vertices, AU library,
+    no pictures). Read only: copy it to change it."""
+    from pipeline._chain import run_pipeline
+    from sample_volumes import make_phantom, write_phantom
+
+    root = tmp_path_factory.mktemp("small_model")
+    written = write_phantom(make_phantom("small", seed=0), root / "ph")
+    run_pipeline(written["ct"], root / "model", labels_path=written["labels"],
+                 condylar_axis_path=written["truth"], target_vertices=3000, pictures=False)
+    return {"phantom": dict(written), "model": root / "model"}

@@ -20,6 +20,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from support.cli import facefem
 
@@ -30,19 +31,17 @@ SLICER = ("https://raw.githubusercontent.com/slicer/slicer/master/Modules/Loadab
 
 
 @pytest.fixture(scope="session")
-def catalogue(tmp_path_factory):
+def catalogue(tmp_path_factory, small_model):
     """``root`` with ph/ (the small phantom), model/ (``facefem run`` on it, 3000 face
-    vertices), broken copies of the model, in/ (broken input files), empty/ (an empty
-    folder), busy/ (a folder holding a user's file), cwd/ (where the commands run)."""
-    from pipeline._chain import run_pipeline
-    from sample_volumes import make_phantom, write_phantom
-
+    vertices: copies of the session's ``small_model``), broken copies of the model, in/
+    (broken input files), empty/ (an empty folder), busy/ (a folder holding a user's
+    file), cwd/ (where the commands run)."""
     root = tmp_path_factory.mktemp("catalogue")
     ph = root / "ph"
-    written = write_phantom(make_phantom("small", seed=0), ph)
+    shutil.copytree(Path(small_model["phantom"]["ct"]).parent, ph)
+    written = {k: ph / Path(v).name for k, v in small_model["phantom"].items()}
     model = root / "model"
-    run_pipeline(written["ct"], model, labels_path=written["labels"],
-                 condylar_axis_path=written["truth"], target_vertices=3000, pictures=False)
+    shutil.copytree(small_model["model"], model)
     for name, drop in (("model_no_face", "face.vtp"), ("model_no_library", "au_library.fau")):
         shutil.copytree(model, root / name, ignore=shutil.ignore_patterns(drop, "emotions"))
     d = root / "in"
@@ -73,6 +72,15 @@ def catalogue(tmp_path_factory):
     (d / "cohort_missing_volume.csv").write_text("case,volume\nA,missing.nrrd\n")
     (d / "cohort_no_volume_column.csv").write_text("case,colour\nA,ct.nrrd\n")
     (d / "cohort.csv").write_text("case,volume\nA,ct.nrrd\n")
+    (d / "two_landmarks.json").write_text(json.dumps({"nasion": [0, -90, 30],
+                                                      "pronasale": [0, -110, 0]}))
+    (d / "misspelt_landmarks.json").write_text(json.dumps(
+        {"nasion": [0, -90, 30], "pronasale": [0, -110, 0], "stomion": [0, -95, -40],
+         "cheilion_l": [22, -85, -40], "cheilon_r": [-22, -85, -40], "menton": [0, -80, -90]}))
+    (d / "sphere.stl").write_text(_ascii_stl(*_sphere(25.0)))  # no face: nothing overlaps
+    (d / "one_triangle.stl").write_text(_ascii_stl(np.array([[0.0, 0, 0], [10, 0, 0],
+                                                             [0, 10, 0]]),
+                                                   np.array([[0, 1, 2]])))
     (root / "empty").mkdir()
     (root / "busy").mkdir()
     (root / "busy" / "notes.txt").write_text("the user's own notes\n")
@@ -81,6 +89,26 @@ def catalogue(tmp_path_factory):
             "busy": root / "busy", "ct": d / "ct.nrrd", "cryo": written["cryo"],
             "labels": written["labels"], "truth": written["truth"],
             "no_face": root / "model_no_face", "no_library": root / "model_no_library"}
+
+
+def _sphere(radius: float, n: int = 16):
+    """(points, triangles) of a latitude-longitude sphere about the origin, mm."""
+    th, ph = np.meshgrid(np.linspace(0.1, np.pi - 0.1, n), np.linspace(0, 2 * np.pi, 2 * n,
+                                                                         endpoint=False))
+    pts = radius * np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)],
+                            -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(2 * n), np.arange(n - 1), indexing="ij")
+    a, b = i * n + j, ((i + 1) % (2 * n)) * n + j
+    tris = np.concatenate([np.stack([a, b, b + 1], -1).reshape(-1, 3),
+                           np.stack([a, b + 1, a + 1], -1).reshape(-1, 3)])
+    return pts, tris
+
+
+def _ascii_stl(points, triangles) -> str:
+    facets = "".join("facet normal 0 0 0\n outer loop\n"
+                     + "".join(f"  vertex {x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in points[t])
+                     + " endloop\nendfacet\n" for t in triangles)
+    return f"solid test\n{facets}endsolid test\n"
 
 
 #: (case, argv ({out} is the case's own output path, never there before), words in the
@@ -220,6 +248,23 @@ CASES = [
      "ct.txt"),
     ("compare: into the model", "compare {model} {model}/face.vtp -o {model}/cmp",
      "is inside the predicted folder"),
+    # fit
+    ("fit: no such target", "fit {model} {in}/missing.stl -o {out}",
+     "missing.stl: no such file"),
+    ("fit: target of another kind", "fit {model} {in}/ct.txt -o {out}",
+     "or a landmark file (.json, .csv, .mrk.json)"),
+    ("fit: too few landmarks", "fit {model} {in}/two_landmarks.json -o {out}",
+     "a fit to landmarks alone needs at least 5"),
+    ("fit: a misspelt landmark", "fit {model} {in}/misspelt_landmarks.json -o {out}",
+     "unknown landmark name(s) cheilon_r"),
+    ("fit: surfaces that do not overlap", "fit {model} {in}/sphere.stl -o {out}",
+     "the surfaces do not overlap after alignment"),
+    ("fit: a target with too few points", "fit {model} {in}/one_triangle.stl -o {out}",
+     "3 points in triangles: too few to fit"),
+    ("fit: model without AU library", "fit {no_library} {model}/face.vtp -o {out}",
+     "au_library.fau: no such file"),
+    ("fit: into the model", "fit {model} {model}/face.vtp -o {model}/fit",
+     "is inside the model folder"),
     # surgery, report
     ("surgery: unknown preset", "surgery {model} no_such_preset -o {out}",
      "no_such_preset: no such file (and not a preset"),
