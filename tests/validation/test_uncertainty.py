@@ -1,4 +1,4 @@
-"""Uncertainty bands on the small phantom (3000 face vertices, its AU library built here):
+"""Uncertainty bands on the small phantom (the session's 3000-vertex model from facefem run):
 zero-width ranges give no band, a wider range a wider one, the series law reproduces the
 stored springs, the Latin hypercube fills every stratum, and the command writes what it
 reports."""
@@ -6,7 +6,6 @@ reports."""
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -18,13 +17,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def model_dir(phantom_model, tmp_path_factory):
-    from pipeline._chain import library_stage
-
-    folder = tmp_path_factory.mktemp("uncertainty") / "model"
-    shutil.copytree(phantom_model[0], folder)
-    library_stage(folder)  # places the muscles: the smile
-    return folder
+def model_dir(small_model):
+    return small_model["model"]  # facefem run: placed muscles (the smile); read only
 
 
 @pytest.fixture(scope="module")
