@@ -99,6 +99,7 @@ def phantom_model(tmp_path_factory):
     return out, ph, tissue
 
 
+@pytest.fixture(scope="session")
 def small_model(tmp_path_factory):
     """The small phantom (seed 0; ``phantom``: name -> file, as ``write_phantom`` gives)
     and ``model``, the folder ``facefem run`` makes of it (3000 face vertices, AU library,
