@@ -100,7 +100,11 @@ def run_uncertainty(model_dir: str | os.PathLike, plan: Any, out_dir: str | os.P
                                                ranges=ranges,
                                                progress=scaled(progress, 0.0, 0.92))
     report(progress, 0.92, "writing the bands")
-    unit = face_units(model.face)
+    try:
+        unit = face_units(model.face)
+    except InputError as e:  # a face without the units' landmarks: the whole face only
+        unit = np.zeros(model.face.n_points, np.int64)
+        res.notes.append(f"aesthetic units not computed ({e}); the whole face only")
     doc = {
         "plan": p.name, "samples": int(samples), "seed": int(seed),
         "method": "Latin hypercube, log-uniform in each range; per sample the series-law "

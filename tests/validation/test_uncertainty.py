@@ -1,4 +1,4 @@
-"""Uncertainty bands on the small phantom (the session's 3000-vertex model from facefem run):
+"""Uncertainty bands on the small phantom (3000 face vertices, its AU library built here):
 zero-width ranges give no band, a wider range a wider one, the series law reproduces the
 stored springs, the Latin hypercube fills every stratum, and the command writes what it
 reports."""
@@ -6,6 +6,7 @@ reports."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -17,8 +18,15 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def model_dir(small_model):
-    return small_model["model"]  # facefem run: placed muscles (the smile); read only
+def model_dir(phantom_model, tmp_path_factory):
+    """The phantom's model (with its true landmarks: every aesthetic unit) and its AU
+    library (placed muscles: the smile)."""
+    from pipeline._chain import library_stage
+
+    folder = tmp_path_factory.mktemp("uncertainty") / "model"
+    shutil.copytree(phantom_model[0], folder)
+    library_stage(folder)
+    return folder
 
 
 @pytest.fixture(scope="module")
@@ -121,3 +129,14 @@ def test_the_command_writes_the_bands_it_reports(model_dir, tmp_path, capsys):
     from PIL import Image
 
     assert not is_blank(np.asarray(Image.open(out / "uncertainty.png")))
+
+
+def test_a_face_without_the_units_landmarks_still_gets_its_bands(small_model, tmp_path):
+    """The session's automatic-landmark model lacks subnasale: no units, the whole face."""
+    from pipeline.validation import run_uncertainty
+
+    run = run_uncertainty(small_model["model"], "lefort1_advancement", tmp_path / "u",
+                          samples=2)
+    assert list(run["document"]["postop_face"]) == ["whole face"]
+    assert any("aesthetic units" in n for n in run["document"]["notes"])
+    assert np.all(run["units"] == 0) and (tmp_path / "u" / "uncertainty.vtp").is_file()
