@@ -362,7 +362,7 @@ def fit_weights(library, *, basis: FitBasis | None = None, surface=None,
     g = initial or RigidTransform.identity()
     max_distance_mm = float(max_distance_mm)
 
-    tgt = lm = None
+    tgt = lm = fwd_idx = model_border = None
     if surface is not None:
         if tris is None:
             raise InputError("a surface fit needs the library's render triangles")
@@ -410,10 +410,10 @@ def fit_weights(library, *, basis: FitBasis | None = None, surface=None,
             break
         cols = _columns(fields_t, basis.names, ident, sep, z)  # (R, 3, S)
         x = x0 + cols @ z
-        blocks = _blocks(x, x0, cols, tris, g, tgt, lm, forward=forward, backward=backward,
-                         fwd_idx=fwd_idx if tgt is not None else None,
-                         model_border=model_border if tgt is not None else None,
-                         max_distance_mm=max_distance_mm, s_surf=s_surf, s_lm=s_lm)
+        blocks, centre = _blocks(x, x0, cols, tris, g, tgt, lm, forward=forward,
+                                 backward=backward,
+                                 fwd_idx=fwd_idx, model_border=model_border,
+                                 max_distance_mm=max_distance_mm, s_surf=s_surf, s_lm=s_lm)
         A, R, bb = _stack(blocks)
         sol = _solve(A, R if rigid else None, bb, lo, hi)
         last = (A, R if rigid else None, bb, sol)
@@ -425,7 +425,6 @@ def fit_weights(library, *, basis: FitBasis | None = None, surface=None,
         z_before, z = z, (0.5 * (z + z_new) if cycle else z_new)
         moved = 0.0
         if rigid:
-            centre = blocks["_centre"].b
             omega, t = step[:3], step[3:]
             ang = float(np.linalg.norm(omega))
             rot = rotation_about_axis(omega, np.degrees(ang)) if ang > 1e-12 else np.eye(3)
@@ -444,8 +443,7 @@ def fit_weights(library, *, basis: FitBasis | None = None, surface=None,
     fitted = x0 + np.tensordot(w_all, basis.fields, axes=1)
     rms_before, rms_after, lm_table = {}, {}, {}
     for key, x, out in (("before", x0, rms_before), ("after", fitted, rms_after)):
-        out.update(_residuals(x, tris, g, tgt, lm, fwd_idx if tgt is not None else None,
-                              model_border if tgt is not None else None, max_distance_mm,
+        out.update(_residuals(x, tris, g, tgt, lm, fwd_idx, model_border, max_distance_mm,
                               lm_table, key))
     notes = ident.notes("this target")
     notes += [f"{_label(k, basis.kind)} not fitted: {why}" for k, why in basis.left_out.items()]
@@ -494,9 +492,9 @@ def _landmark_pairs(x0, tris, model_landmarks, landmarks) -> dict[str, Any]:
 
 
 def _blocks(x, x0, cols, tris, g, tgt, lm, *, forward, backward, fwd_idx, model_border,
-            max_distance_mm, s_surf, s_lm) -> dict[str, _Rows]:
-    """The rows of one round at the prediction x (fields ``cols`` (R, 3, S)); the key
-    ``_centre`` holds the rotation centre o (the target's centroid, model frame)."""
+            max_distance_mm, s_surf, s_lm) -> tuple[dict[str, _Rows], np.ndarray]:
+    """The rows of one round at the prediction x (fields ``cols`` (R, 3, S)) and the
+    rotation centre o of the pose's correction (the target's centroid, model frame)."""
     blocks: dict[str, _Rows] = {}
     if tgt is not None:
         normals = vertex_normals(x, tris, degenerate="zero")
@@ -528,12 +526,11 @@ def _blocks(x, x0, cols, tris, g, tgt, lm, *, forward, backward, fwd_idx, model_
             centre = c.mean(0)
         blocks["landmarks"] = _point_rows(_at(cols, lm["tri"], lm["bary"]), lm["x0"], c,
                                           centre, s_lm)
-    blocks["_centre"] = _Rows(np.zeros((0, cols.shape[2])), np.zeros((0, 6)), centre, 0.0)
-    return blocks
+    return blocks, centre
 
 
 def _stack(blocks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    use = [blk for k, blk in blocks.items() if not k.startswith("_") and blk.scale > 0]
+    use = [blk for blk in blocks.values() if blk.scale > 0]
     return (np.vstack([blk.a * blk.scale for blk in use]),
             np.vstack([blk.r * blk.scale for blk in use]),
             np.concatenate([blk.b * blk.scale for blk in use]))

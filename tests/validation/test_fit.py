@@ -81,8 +81,8 @@ def test_noise_free_surface_gives_the_weights_and_the_pose_back(model):
 def test_surface_with_noise_is_within_its_standard_errors(model):
     """0.3 mm on every target vertex. The weights come back within 4 reported standard
     errors (the fit is unbiased and says how sure it is); 0.05 holds for at least 80 % of
-    them (measured: 86 % here, worst 0.07); the residual is the noise (0.3 mm along the
-    normal)."""
+    them (measured over 12 such fits: 86 %, the worst 0.08); the residual is the noise
+    (0.3 mm along the normal)."""
     lib = model["lib"]
     errs, ratios, rms = [], [], []
     for i, truth in enumerate(CASES[1:]):
