@@ -361,14 +361,15 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         fit, face, doc = res["fit"], res["face"], res["document"]
         if not args.no_picture:
             progress(0.85, "the picture")
-            title = (f"{Path(args.model).name} fitted to {Path(args.target).name}: "
-                     f"RMS {_rms_line(doc)}")
+            key = "backward" if res["kind"] == "surface" else "landmarks"
+            title = (f"{Path(args.target).name} fitted: RMS distance "
+                     f"{_rms_line(doc, (key,))}")
             if res["kind"] == "surface":
                 render_comparison(face.points, face.triangles, face.point_data["residual_mm"],
                                   face.point_data["unit"], out / FIT_FILES["png"],
                                   unit_names=UNITS,
                                   table={k: v["after"] for k, v in doc["units"].items()},
-                                  title=title + "; + the fit lies outside the target")
+                                  title=title + " (+: the fit lies outside the target)")
             else:
                 render_fit_landmarks(face.points, face.triangles,
                                      face.point_data["displacement"], out / FIT_FILES["png"],
@@ -399,10 +400,12 @@ def _variable(name: str, kind: str) -> str:
     return f"AU{name}" if kind == "aus" else name
 
 
-def _rms_line(doc) -> str:
+def _rms_line(doc, keys=None) -> str:
+    """``backward 0.56 -> 0.30 mm, ...``: the fit's RMS residuals before and after."""
     before, after = doc["rms_before_mm"], doc["rms_after_mm"]
-    return ", ".join(f"{k} {before[k]:.2f} -> {after[k]:.2f} mm" for k in after
-                     if before.get(k) is not None and after[k] is not None)
+    return ", ".join(f"{'' if keys else k + ' '}{before[k]:.2f} -> {after[k]:.2f} mm"
+                     for k in (keys or after)
+                     if before.get(k) is not None and after.get(k) is not None)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:

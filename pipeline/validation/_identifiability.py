@@ -242,7 +242,9 @@ def _au(name: str) -> str:
 def _combination(into: dict[str, float], *, terms: int = 4, least: float = 0.05) -> str:
     """``0.50 AU27 + 0.30 AU17``: the largest ``terms`` coefficients of at least ``least``
     (the JSON has them all)."""
-    top = sorted(((c, k) for k, c in into.items() if abs(c) >= least), reverse=True)
+    # largest first, ties (to the printed digits) in the order given
+    top = sorted(((round(c, 2), k) for k, c in into.items() if abs(c) >= least),
+                 key=lambda ck: -ck[0])
     text = " + ".join(f"{c:.2f} {_au(k)}" for c, k in top[:terms]) or "0"
     return text + (" + ..." if len(top) > terms or len(top) < len(into) else "")
 

@@ -65,6 +65,7 @@ def _errors(res, truth):
     return err, se
 
 
+@pytest.mark.slow  # 10 s; left out of the run under ParaView's Python
 def test_noise_free_surface_gives_the_weights_and_the_pose_back(model):
     lib = model["lib"]
     pts, _, exact = _target(model, CASES[2], 0.0, 0)
@@ -78,6 +79,7 @@ def test_noise_free_surface_gives_the_weights_and_the_pose_back(model):
     assert np.abs(back - exact).max() < 0.01
 
 
+@pytest.mark.slow  # 20 s
 def test_surface_with_noise_is_within_its_standard_errors(model):
     """0.3 mm on every target vertex. The weights come back within 4 reported standard
     errors (the fit is unbiased and says how sure it is); 0.05 holds for at least 80 % of
@@ -145,9 +147,10 @@ def test_basis_sides_and_the_wink(model):
     assert np.allclose(both.fields[i], sided.fields[j] + sided.fields[k], atol=1e-5)
 
 
-def test_fit_cli_round_trip_through_express(model, tmp_path, capsys):
+def test_fit_cli_round_trip_through_express_and_the_picture(model, tmp_path, capsys):
     """``facefem fit`` writes an expression file that ``facefem express`` composes into the
-    fitted face (fit.vtp's points) and, for a noise-free target, the target's face."""
+    fitted face (fit.vtp's points) and, for a noise-free target, the target's face; and a
+    picture that is not blank."""
     from pipeline.cli import main
     from pipeline.io import polydata_to_arrays, read_vtp, write_vtp
     from pipeline.pictures import is_blank
@@ -182,7 +185,7 @@ def test_fit_cli_round_trip_through_express(model, tmp_path, capsys):
     assert np.nanmax(np.abs(res)) < 0.05 and np.isfinite(res).mean() > 0.95
 
 
-def test_fit_cli_landmark_target(model, tmp_path, capsys):
+def test_fit_cli_landmark_target_and_its_picture(model, tmp_path, capsys):
     from pipeline.cli import main
 
     _, lms, _ = _target(model, {"12": 0.8, "27": 0.4}, 0.0, 60)
