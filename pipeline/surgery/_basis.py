@@ -55,7 +55,7 @@ from ..errors import InputError, ReadError
 from ..geometry import RigidTransform
 from ..model import FILES, FaceSolver, SoftTissue, Surface
 
-__all__ = ["BASIS_FILE", "REGION_PRESETS", "SurgeryBasis", "basis_of_model",
+__all__ = ["BASIS_FILE", "REGION_PRESETS", "SurgeryBasis", "basis_of_model", "rigid_weights",
            "build_surgery_basis", "load_surgery_basis", "model_basis_digest", "model_digest",
            "write_model_basis"]
 
@@ -73,8 +73,8 @@ def model_digest(face: Surface, tissue: SoftTissue, skull_points, skull_triangle
     h = hashlib.sha256(f"facefem surgery basis {VERSION}".encode())
 
     def add(name: str, a: Any) -> None:
-        arr = np.ascontiguousarray(np.asarray(a, dtype=float if a is None or np.asarray(
-            a).dtype.kind == "f" else np.int64))
+        arr = np.asarray(a)
+        arr = np.ascontiguousarray(arr, dtype=np.float64 if arr.dtype.kind == "f" else np.int64)
         h.update(f"{name}{arr.shape}".encode())
         h.update(arr.tobytes())
 
@@ -170,25 +170,20 @@ class SurgeryBasis:
         ``transforms[g]`` moves plan segment g; d_s is taken for T_ref^-1 o T_g, as
         :func:`._simulate.spring_displacements` does.
         """
-        return _combine(self.coeffs, self._weights(grouping, transforms, reference))
+        return self.coeffs @ self._weights(grouping, transforms, reference)
 
     def landmarks(self, grouping: Mapping[int, int], transforms: list[RigidTransform],
                   reference: RigidTransform) -> np.ndarray:
         """(Q, 3) displacement of the soft-tissue landmarks (the C1 field at their (u, v))."""
-        return _combine(self.landmark_values, self._weights(grouping, transforms, reference))
+        return self.landmark_values @ self._weights(grouping, transforms, reference)
 
     def _weights(self, grouping, transforms, reference) -> np.ndarray:
-        """(4 R, 3): the rows phi_r -> b_r, psi_{r,j} -> row j of (R - I)^T."""
+        """(4 R, 3) weights of the regions' fields for T_ref^-1 o T_g (:func:`rigid_weights`)."""
         inv = reference.inverse()
-        w = np.zeros((4 * len(self.region_names), 3))
+        moves = [None] * len(self.region_names)
         for r, g in grouping.items():
-            tr = inv.compose(transforms[g])
-            if tr.is_identity():
-                continue
-            c = self.centre[r]
-            w[4 * r] = tr.apply(c[None])[0] - c
-            w[4 * r + 1: 4 * r + 4] = (tr.rotation - np.eye(3)).T
-        return w
+            moves[r] = inv.compose(transforms[g])
+        return rigid_weights(moves, self.centre)
 
     # -- file ---------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
@@ -212,8 +207,18 @@ class SurgeryBasis:
         return write_bytes_atomic(path, buf.getvalue())
 
 
-def _combine(fields: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    return fields @ weights
+def rigid_weights(transforms, centres) -> np.ndarray:
+    """(4 G, 3) weights of the scalar fields phi_g, psi_{g,j} (about the centres c_g) for
+    rigid motions T_g (None or identity: no motion): the rows T_g(c_g) - c_g and (R_g - I)^T
+    (module docstring); the fields times these are the exact displacement."""
+    w = np.zeros((4 * len(transforms), 3))
+    for g, tr in enumerate(transforms):
+        if tr is None or tr.is_identity():
+            continue
+        c = np.asarray(centres[g], float)
+        w[4 * g] = tr.apply(c[None])[0] - c
+        w[4 * g + 1: 4 * g + 4] = (tr.rotation - np.eye(3)).T
+    return w
 
 
 def load_surgery_basis(path: str | os.PathLike) -> SurgeryBasis:
@@ -339,16 +344,10 @@ def _region_name(row) -> str:
     return "/".join(cut) if cut else str(row[0])
 
 
-def _base(skull_segment, n: int) -> np.ndarray:
-    return (np.zeros(n, np.int64) if skull_segment is None
-            else np.rint(np.asarray(skull_segment, float)).astype(np.int64))
-
-
 def _detect(face, skull_points, skull_triangles, skull_segment, condylar_axis):
     from ..cephalometry import detect_hard_landmarks
 
-    return detect_hard_landmarks(skull_points, skull_triangles,
-                                 _base(skull_segment, len(skull_points)),
+    return detect_hard_landmarks(skull_points, skull_triangles, skull_segment,
                                  soft_landmarks=face.landmarks, condylar_axis=condylar_axis)
 
 

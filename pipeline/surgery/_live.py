@@ -543,17 +543,12 @@ class LiveSurgery:
         """The face's and the landmarks' displacement (N, 3), (Q, 3) of rigid segment
         motions, exactly (module docstring, *Exact composition*); default the current moves.
         """
+        from ._basis import rigid_weights
+
         if transforms is None:
             transforms = self._placed()[0]
-        w = np.zeros((4 * len(self.segments), 3))
-        eye = np.eye(3)
-        for g, n in enumerate(self.segments):
-            tr = transforms.get(n)
-            if tr is None or tr.is_identity():
-                continue
-            c = self.pivots[n]
-            w[4 * g] = tr.apply(c[None])[0] - c
-            w[4 * g + 1: 4 * g + 4] = (tr.rotation - eye).T
+        w = rigid_weights([transforms.get(n) for n in self.segments],
+                          [self.pivots[n] for n in self.segments])
         return self._scalar["face"] @ w, self._scalar["landmarks"] @ w
 
     def error_bound_mm(self) -> dict[str, float]:
