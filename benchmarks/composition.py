@@ -4,13 +4,16 @@
    vertices at level 2): the model folder is built once (``run_pipeline``, or
    ``--model DIR`` reuses one), then the stage the CLI and the demo call,
    ``pipeline.facs.run_au_library(model_dir)`` (read the model, assemble,
-   factorise, place the muscles, forces, one block solve for all AU units,
-   sampling, emotions, and writing every output file), is timed per stage
-   (from its progress messages), best of two runs. Baselines measured in the
-   same run: the Cholesky factorisation of the same stiffness matrix and one
-   plain block solve with as many right-hand sides. Target: the whole library
-   in under 10 s. The writing is also measured with VTK's LZ4 compressor (not
-   yet an option of ``pipeline.io.write_vtp``) to show what zlib costs.
+   factorise, place the muscles, forces, one block solve for every muscle and
+   jaw opening, the calibration, sampling, the units and emotions as
+   combinations, and writing every output file), is timed per stage
+   (from its progress messages), best of three runs (all three printed).
+   Baselines measured in the same run: the Cholesky factorisation of the same
+   stiffness matrix, one plain block solve with as many right-hand sides, and
+   one with a load per AU unit (the previous path). Targets: the whole library
+   in under 10 s (issue 6), under 5 s (issue 18). The library's render files
+   (LZ4-compressed) are also written by a bare VTK writer, for what
+   ``pipeline.io``'s atomic writing adds.
 2. Composition on a 20k-vertex render mesh with all AU units and emotions
    (synthetic float32 fields, single core): the full path ``compose(aus,
    emotions)`` (name expansion + matvec + rest shape), the real-time path
@@ -29,6 +32,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import datetime  # noqa: E402
 import platform  # noqa: E402
+import shutil  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -71,7 +75,7 @@ def _stamped_build(model_dir):
 
 
 def _write_lz4(lib, folder):
-    """The library's .vtp and the emotion files written with LZ4 instead of zlib."""
+    """The library's .vtp and the emotion files by a bare VTK writer (LZ4), not atomically."""
     from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
 
     from pipeline.io import polydata_from_arrays
@@ -116,11 +120,18 @@ def precompute(model_dir=None):
                            condylar_axis_path=ph["truth"], pictures=False)
         built = time.perf_counter() - t0
     model_dir = Path(model_dir)
-    best = None
-    for _ in range(2):
-        # as in the first build of a model: the template is placed, not read back
-        (model_dir / "muscles.json").unlink(missing_ok=True)
+    best, runs = None, []
+    for _ in range(3):
+        # as in the first build of a model: the template is placed, not read back, and the
+        # stage's files are new; the previous run's writes are on disk before the clock
+        # starts (their write-back would otherwise share the machine with this run)
+        for f in ("muscles.json", "au_library.fau", "au_library.vtp", "muscles_preview.vtp",
+                  "expressions.json", "calibration.json"):
+            (model_dir / f).unlink(missing_ok=True)
+        shutil.rmtree(model_dir / "emotions", ignore_errors=True)
+        os.sync()
         total, sec, lib = _stamped_build(model_dir)
+        runs.append(total)
         if best is None or total < best[0]:
             best = (total, sec, lib)
     total, sec, lib = best
@@ -133,17 +144,29 @@ def precompute(model_dir=None):
     head = model.read_model(model_dir)
     face_solver = model.FaceSolver(head.face, head.tissue)
     basis, solver = face_solver.basis, face_solver.factor
-    n_rhs = 3 * len(lib.meta["units"])
-    rhs = np.random.default_rng(0).standard_normal((basis.ndof, n_rhs))
-    t0 = time.perf_counter()
-    solver.solve(rhs)
-    t_solve = time.perf_counter() - t0
+    # the library solves each muscle and jaw opening once; the previous path solved each
+    # AU unit (and the calibration its measured units again)
+    n_rhs = 3 * len(lib.meta["solved"])
+    n_rhs_units = 3 * len(lib.meta["units"])
+    rng = np.random.default_rng(0)
+    t_solve, t_solve_units = [], []
+    for _ in range(2):
+        for n, out in ((n_rhs, t_solve), (n_rhs_units, t_solve_units)):
+            rhs = rng.standard_normal((basis.ndof, n))
+            t0 = time.perf_counter()
+            solver.solve(rhs)
+            out.append(time.perf_counter() - t0)
+            del rhs
     tmp.cleanup()
     return {"fem_vertices": basis.mesh.n_vertices, "ndof": basis.ndof,
             "render_vertices": lib.n_vertices, "fields": lib.n_fields, "n_rhs": n_rhs,
-            "library_s": total, "stages": sec, "sizes": sizes, "model_build_s": built,
+            "library_s": total, "library_runs_s": runs, "stages": sec, "sizes": sizes,
+            "model_build_s": built,
             "first_library_s": None if built is None else run["seconds"]["au_library"],
-            "factor_s": solver.factor_seconds, "block_solve_s": t_solve,
+            "factor_s": solver.factor_seconds, "block_solve_s": min(t_solve),
+            "n_rhs_units": n_rhs_units, "block_solve_units_s": min(t_solve_units),
+            "muscle_columns": sum(not c.startswith("jaw:") for c in lib.meta["solved"]),
+            "jaw_columns": sum(c.startswith("jaw:") for c in lib.meta["solved"]),
             "lz4_write_s": t_lz4, "lz4_bytes": size_lz4}
 
 
@@ -205,23 +228,31 @@ def main():
     ratio_full = comp["bound_per_s"] / comp["compose_names_per_s"]
     st, sz = pre["stages"], pre["sizes"]
     write_s = sum(v for k, v in st.items() if k.startswith("write"))
-    zlib_s = st.get("write .vtp", 0.0) + st.get("write emotions", 0.0)
+    lz4_s = st.get("write .vtp", 0.0) + st.get("write emotions", 0.0)
     emo_bytes = sz["emotions/"] + sz["au_library.vtp"]
     lines = [
         f"AU library precompute, full phantom: {pre['fem_vertices']} FEM vertices "
         f"({pre['ndof']} DOFs), {pre['render_vertices']} render vertices, {pre['fields']} "
-        f"fields, {pre['n_rhs']} right-hand sides",
+        f"fields, {pre['n_rhs']} right-hand sides ({pre['muscle_columns']} muscles and "
+        f"{pre['jaw_columns']} jaw openings, x y z)",
         f"  run_au_library(model_dir), whole stage incl. writing: {pre['library_s']:.2f} s "
         f"(targets: < 10 s, issue #6; < 5 s, issue #18) = "
-        f"{pre['library_s'] / pre['factor_s']:.1f}x the factorisation",
+        f"{pre['library_s'] / pre['factor_s']:.1f}x the factorisation; best of "
+        f"{len(pre['library_runs_s'])} runs: "
+        + ", ".join(f"{t:.2f}" for t in pre["library_runs_s"]) + " s",
         "  stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in st.items()),
-        f"  writing {write_s:.2f} s; au_library.vtp + emotions/ with zlib {zlib_s:.2f} s "
-        f"({emo_bytes / 1e6:.0f} MB), with LZ4 {pre['lz4_write_s']:.2f} s "
-        f"({pre['lz4_bytes'] / 1e6:.0f} MB) (LZ4 is not an option of pipeline.io yet)",
+        f"  writing {write_s:.2f} s; au_library.vtp + emotions/ (LZ4, atomically) "
+        f"{lz4_s:.2f} s ({emo_bytes / 1e6:.0f} MB), the same by a bare "
+        f"vtkXMLPolyDataWriter with LZ4 {pre['lz4_write_s']:.2f} s "
+        f"({pre['lz4_bytes'] / 1e6:.0f} MB)",
         "  files: " + ", ".join(f"{k} {v / 1e6:.1f} MB" for k, v in sz.items()),
         f"  baselines, same run: factorisation {pre['factor_s']:.2f} s, one block solve of "
         f"{pre['n_rhs']} columns {pre['block_solve_s']:.2f} s; library / (factorisation + "
         f"block solve) = {pre['library_s'] / (pre['factor_s'] + pre['block_solve_s']):.2f}x",
+        f"  the previous path solved one load per AU unit: {pre['n_rhs_units']} columns "
+        f"{pre['block_solve_units_s']:.2f} s, same run (ratio "
+        f"{pre['block_solve_s'] / pre['block_solve_units_s']:.2f}), and the calibration "
+        "solved its measured units again",
     ]
     if pre["model_build_s"] is not None:
         lines.append(f"  (model built once for this: {pre['model_build_s']:.0f} s, its first "

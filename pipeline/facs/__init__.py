@@ -7,8 +7,9 @@ Seed paper sec. 3.2 (FACS), 5 (precomputed facial actions, eq. 20-23) and 6
   seed's Table 1 is documented in ``data/facs.toml``) and the six emotions
   (EMFACS prototypes), extended by user files.
 * :func:`parse_weight_args` — ``"12=0.8"`` style command-line weights.
-* :func:`build_au_library` — one FEM factorisation, every AU unit solved once,
-  sampled on the render mesh.
+* :func:`build_au_library` — one FEM factorisation, every muscle and jaw opening
+  solved once (:func:`solve_muscles`, :class:`MuscleSolutions`), sampled on the render
+  mesh; the AU units and emotions are their combinations.
 * :class:`AULibrary` — ``compose(aus, emotions)`` = x0 + sum w_k dx_k as one
   float32 BLAS matrix-vector product; ``save``/``load`` (memory-mappable
   binary), ``write_vtp`` (one point array per AU), ``write_emotions`` (.pvd).
@@ -21,13 +22,21 @@ Seed paper sec. 3.2 (FACS), 5 (precomputed facial actions, eq. 20-23) and 6
 """
 
 from ._actions import EMOTIONS, FACS, ActionUnit, Emotion, load_facs, parse_weight_args
-from ._build import JawModel, build_au_library, unit_forces
+from ._build import (
+    JawModel,
+    MuscleSolutions,
+    build_au_library,
+    library_units,
+    solve_muscles,
+    unit_forces,
+)
 from ._calibration import (
     MARKER_MM,
     Measure,
     calibrate_muscles,
     load_calibration,
     marker,
+    muscle_gains,
     skin_points,
 )
 from ._expression_file import read_expression_file, write_expression_file
@@ -49,5 +58,6 @@ __all__ = [
     "skin_points", "build_au_library", "express", "landmark_table", "load_facs",
     "model_au_library", "parse_weight_args", "read_expression_file", "read_model_with_library",
     "write_expression_file",
-    "run_au_library", "unit_forces", "write_au_outputs",
+    "run_au_library", "unit_forces", "write_au_outputs", "MuscleSolutions", "library_units",
+    "solve_muscles", "muscle_gains",
 ]

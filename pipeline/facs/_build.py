@@ -1,14 +1,18 @@
 """Building the AU library with the FEM engine (seed paper sec. 5).
 
-One factorisation of K, one block solve for all AU units (three columns
-each, x, y, z), then the sparse sampling matrix S of the render mesh maps
-every DOF vector a_k to render displacements dx_k = S a_k (eq. 23).
+One factorisation of K, one block solve for every muscle at full contraction
+and every jaw opening (three columns each, x, y, z; :func:`solve_muscles`),
+then the sparse sampling matrix S of the render mesh maps every DOF vector a_k
+to render displacements dx_k = S a_k (eq. 23). The FEM is linear, so an AU
+unit is its muscles' sampled fields times their contractions and an emotion
+its units' combination: nothing is solved twice, and a calibration that scales
+a muscle's force scales its column.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +23,8 @@ from ..model import MANDIBLE, JawHinge
 from ._actions import EMOTIONS, FACS, load_facs
 from ._library import AULibrary
 
-__all__ = ["JawModel", "unit_forces", "build_au_library"]
+__all__ = ["JawModel", "MuscleSolutions", "unit_forces", "library_units", "solve_muscles",
+           "build_au_library"]
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,27 @@ class JawModel:
         return self.hinge.displacements(self.anchors, angle_deg, self.on_mandible)
 
 
+def _muscle_forces(names, muscles: dict, surface, *, fibres: dict | None = None, bones=None,
+                   tangential: bool = True, muscle_fields: dict | None = None
+                   ) -> dict[str, np.ndarray]:
+    """Nodal force (N, 3) of every named muscle at full contraction (``muscle_fields``'
+    when given, else computed)."""
+    from ..muscles import make_fibres, muscle_forces
+
+    given = muscle_fields or {}
+    out = {}
+    for mname in names:
+        if mname in given:
+            out[mname] = given[mname].forces
+            continue
+        m = muscles[mname]
+        fib = None if fibres is None else fibres.get(mname)
+        if fib is None and m.type == "linear":
+            fib = make_fibres(m, surface, None if bones is None else bones.get(m.bone, mname))
+        out[mname] = muscle_forces(m, surface, fibres=fib, tangential=tangential)
+    return out
+
+
 def unit_forces(units: dict, muscles: dict, surface, *, fibres: dict | None = None,
                 bones=None, tangential: bool = True,
                 muscle_fields: dict | None = None) -> dict[str, np.ndarray]:
@@ -63,22 +89,132 @@ def unit_forces(units: dict, muscles: dict, surface, *, fibres: dict | None = No
     ``tangential``) supplies the muscles' forces at full contraction instead of
     computing them again.
     """
-    from ..muscles import make_fibres, muscle_forces
-
-    cache: dict[str, np.ndarray] = {n: v.forces for n, v in (muscle_fields or {}).items()}
+    used = list(dict.fromkeys(m for u in units.values() for m in u["muscles"]))
+    forces = _muscle_forces(used, muscles, surface, fibres=fibres, bones=bones,
+                            tangential=tangential, muscle_fields=muscle_fields)
     out = {}
     for uname, u in units.items():
         f = np.zeros_like(surface.points)
         for mname, w in u["muscles"].items():
-            if mname not in cache:
-                m = muscles[mname]
-                fib = None if fibres is None else fibres.get(mname)
-                if fib is None and m.type == "linear":
-                    fib = make_fibres(m, surface,
-                                      None if bones is None else bones.get(m.bone, mname))
-                cache[mname] = muscle_forces(m, surface, fibres=fib, tangential=tangential)
-            f += w * cache[mname]
+            f += w * forces[mname]
         out[uname] = f
+    return out
+
+
+def library_units(facs: FACS, muscles: Mapping, *, allow_missing: bool = False,
+                  warn: list[str] | None = None) -> dict[str, dict]:
+    """The AU units of the placed muscles (:meth:`FACS.unit_muscles`): with
+    ``allow_missing`` the muscles that are not placed are left out (named in ``warn``)."""
+    sides: dict[str, str] = {}
+    for m in muscles.values():
+        sides[m.base] = sides.get(m.base, "") + m.side
+    return facs.unit_muscles(sides, missing="skip" if allow_missing else "error", warn=warn)
+
+
+@dataclass
+class MuscleSolutions:
+    """The FEM solved once per muscle at full contraction and per jaw opening.
+
+    The FEM is linear: a unit is its muscles' columns times their contractions (plus its
+    jaw opening's), an emotion its units' combination, and a muscle whose force is
+    scaled (the calibration) has its column scaled.
+
+    Attributes
+    ----------
+    coeffs : (ndof, 3K) ndarray
+        DOF vectors, column ``k``'s x, y, z at ``3k, 3k + 1, 3k + 2``.
+    columns : dict name -> k
+        Muscle names, and ``"jaw:<unit>"`` for a unit's jaw opening.
+    """
+
+    coeffs: np.ndarray
+    columns: dict[str, int]
+
+    @staticmethod
+    def needed(units: Mapping[str, dict]) -> list[str]:
+        """The muscle columns the units need, in their order of first use."""
+        return list(dict.fromkeys(m for u in units.values() for m in u["muscles"]))
+
+    def values(self, name: str, n: int) -> np.ndarray:
+        """(n, 3) displacement at the mesh vertices (the value DOFs) of column ``name``."""
+        k = self.columns[name]
+        return self.coeffs[:n, 3 * k:3 * k + 3]
+
+    def scale(self, gains: Mapping[str, float]) -> None:
+        """Multiply the named columns by their gains, in place (one pass over the block)."""
+        factor = np.ones(self.coeffs.shape[1])
+        for name, g in gains.items():
+            if name in self.columns:
+                k = self.columns[name]
+                factor[3 * k:3 * k + 3] = g
+        self.coeffs *= factor
+
+    def unit_weights(self, units: Mapping[str, dict], names: Sequence[str]) -> np.ndarray:
+        """(K, U) weight of every column in every unit (its muscles' contractions, 1 for
+        its jaw opening when solved)."""
+        w = np.zeros((len(self.columns), len(names)))
+        for j, n in enumerate(names):
+            for mname, c in units[n]["muscles"].items():
+                w[self.columns[mname], j] += c
+            if f"jaw:{n}" in self.columns:
+                w[self.columns[f"jaw:{n}"], j] += 1.0
+        return w
+
+
+def solve_muscles(basis, solver, surface, muscles: dict, units: Mapping[str, dict], *,
+                  system=None, jaw: JawModel | None = None, bones=None,
+                  fibres: dict | None = None, muscle_fields: dict | None = None,
+                  progress: Progress | None = None) -> MuscleSolutions:
+    """One block solve: every muscle the units use at full contraction, and every unit's
+    jaw opening (with ``jaw`` and springs on the mandible). Arguments as for
+    :func:`build_au_library`."""
+    from .. import fem
+
+    used = MuscleSolutions.needed(units)
+    report(progress, 0.0, "muscle forces")
+    forces = _muscle_forces(used, muscles, surface, fibres=fibres, bones=bones,
+                            muscle_fields=muscle_fields)
+    report(progress, 0.3, "load vectors")
+    jaw_units = [n for n, u in units.items() if u["jaw_deg"]] \
+        if jaw is not None and np.any(jaw.on_mandible) else []
+    columns = {name: k for k, name in enumerate(used + [f"jaw:{n}" for n in jaw_units])}
+    rhs = np.zeros((basis.ndof, 3 * len(columns)))
+    if used:
+        f_all = np.concatenate([forces[n] for n in used], axis=1)  # (N, 3M)
+        if np.array_equal(surface.uv, basis.mesh.uv):
+            # forces at the mesh vertices: the HCT basis is nodal there (the value DOF's
+            # function is 1, every other 0), so P^T f is f on the value DOFs
+            rhs[basis.value_dofs, :f_all.shape[1]] = f_all
+        else:
+            loaded = np.flatnonzero(np.any(f_all != 0, axis=1))  # zero rows add nothing
+            rhs[:, :f_all.shape[1]] = fem.point_load_vector(basis, surface.uv[loaded],
+                                                            f_all[loaded])
+    for n in jaw_units:
+        if system is None:
+            raise InputError("build_au_library: a jaw model needs the FEM system (springs)")
+        k = columns[f"jaw:{n}"]
+        rhs[:, 3 * k:3 * k + 3] = fem.spring_rhs(system,
+                                                 jaw.anchor_displacements(units[n]["jaw_deg"]))
+    report(progress, 0.4, "FEM solve")
+    # one factorisation, all columns; the solution overwrites the loads
+    return MuscleSolutions(solver.solve(rhs, overwrite_rhs=True), columns)
+
+
+def _combine(fields: np.ndarray, weights: np.ndarray, dtype) -> np.ndarray:
+    """(J, R, 3) fields of ``dtype``: field j is sum_k weights[k, j] fields[:, k] of the
+    (R, K, 3) columns, summed over its nonzero weights in column order (a unit has one to
+    three muscles; the same sum whatever the BLAS threads)."""
+    r, _, _ = fields.shape
+    out = np.empty((weights.shape[1], r, 3), dtype)
+    for j in range(weights.shape[1]):
+        ks = np.flatnonzero(weights[:, j])
+        if not len(ks):
+            out[j] = 0.0
+            continue
+        acc = weights[ks[0], j] * fields[:, ks[0]]
+        for k in ks[1:]:
+            acc += weights[k, j] * fields[:, k]
+        out[j] = acc
     return out
 
 
@@ -105,6 +241,7 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
                      bones=None, fibres: dict | None = None, render_points=None,
                      emotions: Sequence[str] = EMOTIONS, keep_nodal: bool = True,
                      allow_missing: bool = False, muscle_fields: dict | None = None,
+                     solutions: MuscleSolutions | None = None,
                      progress: Progress | None = None) -> AULibrary:
     """Solve every AU unit once and sample it on the render mesh.
 
@@ -145,6 +282,9 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
         muscle left has no field, and naming it is an error.
     muscle_fields : dict, optional
         The muscles' forces computed beforehand (:func:`pipeline.muscles.muscle_fields`).
+    solutions : MuscleSolutions, optional
+        The muscles and jaw openings solved beforehand (:func:`solve_muscles`, e.g. scaled
+        by a calibration); solved here otherwise.
 
     Returns
     -------
@@ -161,38 +301,19 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
     if jaw is not None and system is None:
         raise InputError("build_au_library: a jaw model needs the FEM system (springs)")
     t0 = time.perf_counter()
-    sides: dict[str, str] = {}
-    for m in muscles.values():
-        sides[m.base] = sides.get(m.base, "") + m.side
     skipped: list[str] = []
-    units = facs.unit_muscles(sides, missing="skip" if allow_missing else "error", warn=skipped)
+    units = library_units(facs, muscles, allow_missing=allow_missing, warn=skipped)
     names = list(units)
     u = len(names)
-    report(progress, 0.0, "muscle forces")
-    forces = unit_forces(units, muscles, surface, fibres=fibres, bones=bones,
-                         muscle_fields=muscle_fields)
-    t_forces = time.perf_counter()
-    report(progress, 0.3, "load vectors")
-    f_all = np.concatenate([forces[n] for n in names], axis=1)  # (N, 3U)
-    if np.array_equal(surface.uv, basis.mesh.uv):
-        # forces at the mesh vertices: the HCT basis is nodal there (the value DOF's
-        # function is 1, every other 0), so P^T f is f on the value DOFs
-        rhs = np.zeros((basis.ndof, 3 * u))
-        rhs[basis.value_dofs] = f_all
-    else:
-        loaded = np.flatnonzero(np.any(f_all != 0, axis=1))  # zero rows add nothing
-        rhs = fem.point_load_vector(basis, surface.uv[loaded], f_all[loaded])
-    without_jaw = []
-    for i, n in enumerate(names):
-        if units[n]["jaw_deg"]:
-            if jaw is None or not np.any(jaw.on_mandible):
-                without_jaw.append(n)
-            else:
-                d = jaw.anchor_displacements(units[n]["jaw_deg"])
-                rhs[:, 3 * i:3 * i + 3] += fem.spring_rhs(system, d)
-    t_rhs = time.perf_counter()
-    report(progress, 0.4, "FEM solve")
-    coeffs = solver.solve(rhs)  # (ndof, 3U): one factorisation, all units
+    if solutions is None:
+        solutions = solve_muscles(basis, solver, surface, muscles, units, system=system,
+                                  jaw=jaw, bones=bones, fibres=fibres,
+                                  muscle_fields=muscle_fields, progress=progress)
+    elif not set(solutions.needed(units)) <= set(solutions.columns):
+        raise InputError("build_au_library: the solutions lack "
+                         f"{sorted(set(solutions.needed(units)) - set(solutions.columns))}")
+    without_jaw = [n for n in names if units[n]["jaw_deg"] and
+                   f"jaw:{n}" not in solutions.columns]
     t_solve = time.perf_counter()
     report(progress, 0.8, "sampling")
     render_uv, render_tris, smat = fem.sampling_matrix(basis, level)
@@ -207,31 +328,28 @@ def build_au_library(basis, solver, surface, muscles: dict, *, facs: FACS | None
         x0 = np.asarray(render_points, dtype=np.float64)
         if x0.shape != (r, 3):
             raise InputError(f"render_points must have shape ({r}, 3), got {x0.shape}")
-    # emotions are fixed combinations of the units (E, U): combine the solved DOF
-    # vectors (one small matrix product) instead of solving again
+    # every unit and emotion is a fixed combination of the solved columns (muscles at full
+    # contraction, jaw openings): sample the columns once, then combine
     w_emo = np.zeros((len(emotions), u))
     index = {n: i for i, n in enumerate(names)}
     for k, e in enumerate(emotions):
         for n, v in _emotion_units(facs, e, names, allow_missing, skipped).items():
             w_emo[k, index[n]] += v
-    coeffs_emo = coeffs @ np.kron(w_emo.T, np.eye(3))  # (ndof, 3E), xyz interleaved
-    stack = np.empty((u + len(emotions), r, 3), dtype=np.float32)
-    stack[:u] = (smat @ coeffs).reshape(r, u, 3).transpose(1, 0, 2)
-    stack[u:] = (smat @ coeffs_emo).reshape(r, -1, 3).transpose(1, 0, 2)
+    w_unit = solutions.unit_weights(units, names)  # (K, U)
+    weights = np.hstack([w_unit, w_unit @ w_emo.T])  # (K, U + E)
+    sampled = (smat @ solutions.coeffs).reshape(r, -1, 3)  # (R, K, 3)
+    stack = _combine(sampled, weights, np.float32)
     nodal = None
     if keep_nodal:
-        nodal = np.empty((u + len(emotions), basis.ndof, 3))
-        nodal[:u] = coeffs.reshape(basis.ndof, u, 3).transpose(1, 0, 2)
-        nodal[u:] = coeffs_emo.reshape(basis.ndof, -1, 3).transpose(1, 0, 2)
+        nodal = _combine(solutions.coeffs.reshape(basis.ndof, -1, 3), weights, np.float64)
     t_end = time.perf_counter()
     report(progress, 1.0, "AU fields sampled")
     meta = {"units": {n: {"au": units[n]["au"], "side": units[n]["side"],
                           "muscles": units[n]["muscles"], "jaw_deg": units[n]["jaw_deg"]}
                       for n in names},
             "emotions": list(emotions), "level": int(level), "without_jaw": without_jaw,
-            "skipped": skipped,
-            "timing_s": {"forces": t_forces - t0, "forces_rhs": t_rhs - t0,
-                         "solve": t_solve - t_rhs, "sampling": t_end - t_solve,
+            "skipped": skipped, "solved": list(solutions.columns),
+            "timing_s": {"forces_rhs_solve": t_solve - t0, "sampling": t_end - t_solve,
                          "total": t_end - t0}}
     return AULibrary(names + list(emotions), x0, stack, triangles=render_tris, facs=facs,
                      nodal=nodal, uv=render_uv, meta=meta)

@@ -53,7 +53,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["MARKER_MM", "Measure", "load_calibration", "skin_points", "marker",
-           "calibrate_muscles", "measure_values"]
+           "calibrate_muscles", "measure_values", "muscle_gains"]
 
 #: Radius of a skin marker, mm (the reflective markers of 3-D motion capture are 3-5 mm).
 MARKER_MM = 4.0
@@ -157,7 +157,7 @@ def measure_values(displacements: Mapping[str, np.ndarray], markers: Mapping[str
 
 
 def calibrate_muscles(placed: Mapping, fields: Mapping, *, units: Mapping[str, dict],
-                      solve, points: np.ndarray, landmarks: Mapping[str, object],
+                      displacement, points: np.ndarray, landmarks: Mapping[str, object],
                       measures: Mapping[str, Measure] | None = None,
                       reference: str = "smile"):
     """Muscle forces set so that every measure reaches its published mean (module docstring).
@@ -170,8 +170,9 @@ def calibrate_muscles(placed: Mapping, fields: Mapping, *, units: Mapping[str, d
         Their forces at full contraction on the face (:func:`pipeline.muscles.muscle_fields`).
     units : dict
         The library's units (:meth:`FACS.unit_muscles` of the placed muscles).
-    solve : callable (N, 3K) forces -> (N, 3K) displacements at the face vertices
-        The face's FEM.
+    displacement : callable muscle name -> (N, 3) array
+        The face vertices' displacement by the muscle at full contraction with its
+        ``fields`` force (the face's FEM; :class:`pipeline.facs.MuscleSolutions`).
     points : (N, 3) array
         The face's vertices.
     landmarks : mapping name -> [x, y, z]
@@ -202,18 +203,13 @@ def calibrate_muscles(placed: Mapping, fields: Mapping, *, units: Mapping[str, d
     for m in measures.values():
         for code in m.aus:
             wanted[code] = [u for u, d in units.items() if d["au"] == code]
-    todo = sorted({u for us in wanted.values() for u in us})
     disp: dict[str, np.ndarray] = {}
-    if todo:
-        f = np.zeros((len(points), 3 * len(todo)))
-        for i, u in enumerate(todo):
-            for mname, w in units[u]["muscles"].items():
-                f[:, 3 * i:3 * i + 3] += w * fields[mname].forces
-        x = solve(f)
-        per_unit = {u: x[:, 3 * i:3 * i + 3] for i, u in enumerate(todo)}
-        for code, us in wanted.items():
-            if us:
-                disp[code] = sum(per_unit[u] for u in us)
+    for code, us in wanted.items():
+        if us:
+            # the FEM is linear: a unit moves the skin by its muscles' displacements times
+            # their contractions
+            disp[code] = sum(w * displacement(mname) for u in us
+                             for mname, w in units[u]["muscles"].items())
     gains: dict[str, float] = {}
     record: dict = {"measures": {}, "skipped": {}}
     for m in measures.values():
@@ -276,6 +272,13 @@ def calibrate_muscles(placed: Mapping, fields: Mapping, *, units: Mapping[str, d
         fld = fields[name]
         out_fields[name] = MuscleField(fld.fibres, fld.forces * g, fld.area)
     return out_placed, out_fields, record
+
+
+def muscle_gains(record: Mapping, names) -> dict[str, float]:
+    """The gain :func:`calibrate_muscles` gave each named muscle (its measure's, else
+    ``record["other_gain"]``)."""
+    gains = {mn: r["gain"] for r in record["measures"].values() for mn in r["muscles"]}
+    return {n: gains.get(n, record["other_gain"]) for n in names}
 
 
 def _measure_of(muscle: str, record: dict) -> str:

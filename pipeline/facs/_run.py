@@ -48,8 +48,8 @@ from ..muscles import (
     write_muscle_preview,
 )
 from ._actions import FACS, load_facs
-from ._build import JawModel, build_au_library
-from ._calibration import calibrate_muscles
+from ._build import JawModel, MuscleSolutions, build_au_library, library_units, solve_muscles
+from ._calibration import calibrate_muscles, muscle_gains
 from ._library import AULibrary
 
 __all__ = ["run_au_library", "model_au_library", "read_model_with_library", "au_library_for",
@@ -128,18 +128,27 @@ def au_library_for(solver: FaceSolver, face: Surface, bones, *,
     report(progress, 0.05, "muscle fibres and forces")
     # fibres and forces once, for the preview and the library
     fields = muscle_fields(placed, face, skull=bones)
+    units = library_units(facs, placed, allow_missing=True)
+    # every muscle and jaw opening solved once: the calibration measures them, the library
+    # combines them
+    solutions = solve_muscles(solver.basis, solver.factor, face, placed, units,
+                              system=solver.system, jaw=jaw, muscle_fields=fields,
+                              progress=scaled(progress, 0.08, 0.7))
     calibration = None
     if muscles is None and calibrate:
-        report(progress, 0.08, "calibrating the muscle forces")
-        placed, fields, calibration = _calibrate(solver, face, placed, fields, landmarks,
-                                                 facs)
+        report(progress, 0.7, "calibrating the muscle forces")
+        n = face.n_points
+        placed, fields, calibration = calibrate_muscles(
+            placed, fields, units=units, displacement=lambda m: solutions.values(m, n),
+            points=face.points, landmarks=landmarks)
+        solutions.scale(muscle_gains(calibration, MuscleSolutions.needed(units)))
         warnings += [f"calibration: {k} not made ({why})"
                      for k, why in calibration["skipped"].items()]
         warnings += [f"calibration: {w}" for w in calibration.get("warnings", [])]
     lib = build_au_library(solver.basis, solver.factor, face, placed, facs=facs, level=level,
                            system=solver.system, jaw=jaw, bones=bones, allow_missing=True,
-                           muscle_fields=fields, keep_nodal=nodal,
-                           progress=scaled(progress, 0.1, 0.9))
+                           muscle_fields=fields, keep_nodal=nodal, solutions=solutions,
+                           progress=scaled(progress, 0.75, 0.9))
     if calibration is not None:
         lib.meta["calibration"] = calibration
     lib.meta["landmarks"] = {k: [float(v) for v in p]
@@ -148,24 +157,6 @@ def au_library_for(solver: FaceSolver, face: Surface, bones, *,
     lib.meta["emotion_max_mm"] = lib.check_emotions_move()
     report(progress, 1.0, "AU library built")
     return lib, placed, fields
-
-
-def _calibrate(solver: FaceSolver, face: Surface, placed, fields, landmarks, facs: FACS):
-    """:func:`calibrate_muscles` with the face's FEM (forces at the mesh vertices, where the
-    HCT basis is nodal: the load is the force on the value DOFs)."""
-    sides: dict[str, str] = {}
-    for m in placed.values():
-        sides[m.base] = sides.get(m.base, "") + m.side
-    units = facs.unit_muscles(sides, missing="skip")
-    value_dofs = solver.basis.value_dofs
-
-    def solve(f):
-        rhs = np.zeros((solver.basis.ndof, f.shape[1]))
-        rhs[value_dofs] = f
-        return solver.factor.solve(rhs)[value_dofs]
-
-    return calibrate_muscles(placed, fields, units=units, solve=solve, points=face.points,
-                             landmarks=landmarks)
 
 
 def write_au_outputs(model_dir: str | os.PathLike, lib: AULibrary, placed: Mapping,

@@ -24,7 +24,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import InputError, SolverError
-from ._assembly import FEMSystem
+from ._assembly import FEMSystem, evaluation_matrix
 from ._hct import HCTBasis
 
 __all__ = ["essential_dofs", "factorize", "Factorization"]
@@ -120,9 +120,17 @@ def _check_anchored(system: FEMSystem, fixed: np.ndarray) -> None:
     fixed_edge = fixed[fixed >= 3 * n] - 3 * n
     anchored[label[mesh.edges[fixed_edge, 0]]] = True
     if system.springs is not None and len(system.springs.k):
-        tri, _ = mesh.locate(system.springs.points_uv)
-        has_k = system.springs.k > 0
-        anchored[label[mesh.tris[tri[has_k], 0]]] = True
+        # a spring anchors the part its evaluation row touches (all of one triangle's DOFs,
+        # or one vertex's value DOF): read the part off the row's first DOF, no search
+        p = system.spring_matrix
+        if p is None:
+            p = evaluation_matrix(basis, system.springs.points_uv)
+        p = p.tocsr()
+        rows = np.flatnonzero((system.springs.k > 0) & (np.diff(p.indptr) > 0))
+        dof = p.indices[p.indptr[rows]].astype(np.int64)
+        at_vertex = dof < 3 * n
+        anchored[label[dof[at_vertex] % n]] = True
+        anchored[label[mesh.edges[dof[~at_vertex] - 3 * n, 0]]] = True
     if not anchored.all():
         c = int(np.flatnonzero(~anchored)[0])
         v = int(np.flatnonzero(label == c)[0])
@@ -245,7 +253,7 @@ class Factorization:
                 f"relative error {err:.3g}); check the boundary conditions and springs"
             )
 
-    def solve(self, rhs, prescribed=None) -> np.ndarray:
+    def solve(self, rhs, prescribed=None, *, overwrite_rhs: bool = False) -> np.ndarray:
         """Solve K a = rhs with the essential DOFs set to ``prescribed``.
 
         Parameters
@@ -254,6 +262,9 @@ class Factorization:
             Load vectors (entries at essential DOFs are ignored: they become reactions).
         prescribed : None, float, (C,) or (C, m) array_like
             Values of the essential DOFs (in the order of ``fixed``); zero by default.
+        overwrite_rhs : bool
+            Write the solution into ``rhs`` when it is a C-ordered float64 ndarray (and
+            return it): no second array of its size (the AU library's block is 150 MB).
 
         Returns
         -------
@@ -270,7 +281,6 @@ class Factorization:
         if not np.all(np.isfinite(b)):
             raise InputError("rhs must be finite")
         m = b.shape[1]
-        out = np.zeros((self.ndof, m))
         kg = None
         if prescribed is not None and len(self.fixed):
             g = np.asarray(prescribed, dtype=np.float64)
@@ -281,12 +291,14 @@ class Factorization:
             if g.shape != (len(self.fixed), m):
                 raise InputError(f"prescribed must have shape ({len(self.fixed)},) or "
                                  f"({len(self.fixed)}, {m}), got {np.shape(prescribed)}")
-            out[self.fixed] = g
             kg = self._k_fc @ g
         if self.method == "cholmod":
             bf = _rows_column_major(b, self.free, kg)
         else:
             bf = b[self.free] if kg is None else b[self.free] - kg
+        in_place = overwrite_rhs and (b is rhs or b.base is rhs) and b.flags.c_contiguous
+        out = b if in_place else np.empty((self.ndof, m))
+        out[self.fixed] = 0.0 if kg is None else g
         out[self.free] = self._solve_free(bf)
         return out[:, 0] if vector else out
 

@@ -64,9 +64,9 @@ from ..errors import GeometryError, InputError
 from ..model import Surface
 from ._definitions import Muscle
 
-__all__ = ["theta1", "theta2", "Fibres", "make_fibres", "fibre_weights", "muscle_forces",
-           "muscle_set_forces", "activation_area", "sphincter_weights", "muscle_point_loads",
-           "MuscleField", "muscle_fields"]
+__all__ = ["theta1", "theta2", "Fibres", "make_fibres", "make_fibres_many", "fibre_weights",
+           "muscle_forces", "muscle_set_forces", "activation_area", "sphincter_weights",
+           "muscle_point_loads", "MuscleField", "muscle_fields"]
 
 
 def theta1(eps, kappa: float, tau: float) -> np.ndarray:
@@ -171,43 +171,100 @@ def make_fibres(muscle: Muscle, face: Surface | None = None, skull=None, *,
     GeometryError
         The insertion is not on the face or the origin not on the bone.
     """
-    if muscle.type != "linear":
-        raise InputError(f"make_fibres: {muscle.name} is a {muscle.type}, not a linear muscle")
+    return make_fibres_many({muscle.name: muscle}, face, {muscle.name: skull},
+                            origin_spread=origin_spread, max_snap_mm=max_snap_mm)[muscle.name]
+
+
+def _closest_by_surface(queries: dict, surfaces: dict) -> dict:
+    """``surface.closest`` of every key's (k, 3) query points, one call per distinct
+    surface (a query's result does not depend on the others asked with it): key ->
+    (points, distance, normals)."""
+    groups: dict[int, list] = {}
+    for key in queries:
+        if surfaces.get(key) is not None:
+            groups.setdefault(id(surfaces[key]), []).append(key)
+    out = {}
+    for keys in groups.values():
+        qs = [np.asarray(queries[k], dtype=np.float64).reshape(-1, 3) for k in keys]
+        cp, dist, nn, _ = surfaces[keys[0]].closest(np.concatenate(qs))
+        at = np.cumsum([0] + [len(q) for q in qs])
+        for k, i, j in zip(keys, at[:-1], at[1:], strict=True):
+            out[k] = (cp[i:j], dist[i:j], nn[i:j])
+    return out
+
+
+def make_fibres_many(muscles: dict, face: Surface | None = None, bones: dict | None = None,
+                     *, origin_spread: float = 0.5, max_snap_mm: float = 10.0
+                     ) -> dict[str, Fibres]:
+    """:func:`make_fibres` of many linear muscles, the closest-point searches of all of
+    them asked at once (two per surface instead of four per muscle).
+
+    Parameters
+    ----------
+    muscles : dict name -> Muscle
+        Linear muscles.
+    face : Surface, optional
+    bones : dict name -> Surface or None, optional
+        Each muscle's bone surface (its origin snaps to it).
+    origin_spread, max_snap_mm : float
+        As :func:`make_fibres`.
+
+    Raises
+    ------
+    GeometryError
+        The first muscle (in order) whose insertion is not on the face or whose origin
+        is not on its bone; the same as :func:`make_fibres` one muscle after the other.
+    """
+    for m in muscles.values():
+        if m.type != "linear":
+            raise InputError(f"make_fibres: {m.name} is a {m.type}, not a linear muscle")
     if not 0 < origin_spread <= 1:
         raise InputError(f"origin_spread must be in (0, 1], got {origin_spread!r}")
-    o, a = muscle.origin, muscle.insertion
-    d = _unit(a - o)
-    n_a = _perp(d, np.array([0.0, -1.0, 0.0]))  # anterior, without a face
-    if face is not None:
-        _, dist, nn, _ = face.closest(a[None])
-        if dist[0] > max_snap_mm:
-            raise GeometryError(f"muscle {muscle.name}: insertion {np.round(a, 1).tolist()} "
-                                f"is {dist[0]:.1f} mm from the skin: not on the face")
-        n_a = nn[0]
-    n_u = n_a
-    if skull is not None:
-        _, dist, nn, _ = skull.closest(o[None])
-        if dist[0] > max_snap_mm:
-            raise GeometryError(f"muscle {muscle.name}: origin {np.round(o, 1).tolist()} "
-                                f"is {dist[0]:.1f} mm from the {muscle.bone}: not on bone")
-        # a bone mesh wound inwards would cancel n_A; only its line matters here
-        n_u = nn[0] if nn[0] @ n_a >= 0 else -nn[0]
-    n_j = _unit(n_a + n_u) if np.linalg.norm(n_a + n_u) > 1e-6 else n_a
-    e = _unit(np.cross(d, _perp(d, n_j)))
-    k = muscle.fibres
-    t = np.linspace(-0.25, 0.25, k) * muscle.width if k > 1 else np.zeros(1)
-    h = 0.25 * muscle.width if k > 1 else 0.5 * muscle.width
-    ins = a[None] + t[:, None] * e[None]
-    ori = o[None] + origin_spread * t[:, None] * e[None]
-    ins_n = np.repeat(n_a[None], k, 0)
-    org_n = np.repeat(n_u[None], k, 0)
-    if face is not None:
-        ins, _, ins_n, _ = face.closest(ins)
-    if skull is not None:
-        ori, _, org_n, _ = skull.closest(ori)
-        org_n = np.where((np.sum(org_n * ins_n, 1) >= 0)[:, None], org_n, -org_n)
-    normals = _unit(ins_n + org_n)
-    return Fibres(ori, ins, float(h), normals, ins_n)
+    bones = bones or {}
+    faces = dict.fromkeys(muscles, face)
+    # the central fibre: the skin normal at the insertion, the bone normal at the origin
+    at_ins = _closest_by_surface({n: m.insertion for n, m in muscles.items()}, faces)
+    at_ori = _closest_by_surface({n: m.origin for n, m in muscles.items()}, bones)
+    plan = {}
+    for name, m in muscles.items():
+        o, a = m.origin, m.insertion
+        d = _unit(a - o)
+        n_a = _perp(d, np.array([0.0, -1.0, 0.0]))  # anterior, without a face
+        if name in at_ins:
+            _, dist, nn = at_ins[name]
+            if dist[0] > max_snap_mm:
+                raise GeometryError(f"muscle {m.name}: insertion {np.round(a, 1).tolist()} "
+                                    f"is {dist[0]:.1f} mm from the skin: not on the face")
+            n_a = nn[0]
+        n_u = n_a
+        if name in at_ori:
+            _, dist, nn = at_ori[name]
+            if dist[0] > max_snap_mm:
+                raise GeometryError(f"muscle {m.name}: origin {np.round(o, 1).tolist()} "
+                                    f"is {dist[0]:.1f} mm from the {m.bone}: not on bone")
+            # a bone mesh wound inwards would cancel n_A; only its line matters here
+            n_u = nn[0] if nn[0] @ n_a >= 0 else -nn[0]
+        n_j = _unit(n_a + n_u) if np.linalg.norm(n_a + n_u) > 1e-6 else n_a
+        e = _unit(np.cross(d, _perp(d, n_j)))
+        k = m.fibres
+        t = np.linspace(-0.25, 0.25, k) * m.width if k > 1 else np.zeros(1)
+        h = 0.25 * m.width if k > 1 else 0.5 * m.width
+        plan[name] = (a[None] + t[:, None] * e[None],
+                      o[None] + origin_spread * t[:, None] * e[None],
+                      np.repeat(n_a[None], k, 0), np.repeat(n_u[None], k, 0), h)
+    # every fibre's ends snapped to the skin and the bone
+    ins_s = _closest_by_surface({n: p[0] for n, p in plan.items()}, faces)
+    ori_s = _closest_by_surface({n: p[1] for n, p in plan.items()}, bones)
+    out = {}
+    for name, (ins, ori, ins_n, org_n, h) in plan.items():
+        if name in ins_s:
+            ins, _, ins_n = ins_s[name]
+        if name in ori_s:
+            ori, _, org_n = ori_s[name]
+            org_n = np.where((np.sum(org_n * ins_n, 1) >= 0)[:, None], org_n, -org_n)
+        normals = _unit(ins_n + org_n)
+        out[name] = Fibres(ori, ins, float(h), normals, ins_n)
+    return out
 
 
 def _perp_rows(d: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -454,11 +511,13 @@ def muscle_fields(muscles: dict, surface: Surface, *, skull=None,
     -------
     dict name -> MuscleField
     """
+    given = fibres or {}
+    todo = {n: m for n, m in muscles.items() if m.type == "linear" and given.get(n) is None}
+    made = make_fibres_many(todo, surface, {n: None if skull is None else skull.get(m.bone, n)
+                                            for n, m in todo.items()})
     out = {}
     for name, m in muscles.items():
-        fib = (fibres or {}).get(name)
-        if fib is None and m.type == "linear":
-            fib = make_fibres(m, surface, None if skull is None else skull.get(m.bone, name))
+        fib = given.get(name) if given.get(name) is not None else made.get(name)
         f, w = muscle_forces(m, surface, fibres=fib, tangential=tangential,
                              return_weights=True)
         out[name] = MuscleField(fib, f, w)

@@ -127,3 +127,27 @@ def test_render_rest_shape_and_fields_without_nodal_vectors(phantom_fem, phantom
     n = mesh.n_vertices
     np.testing.assert_allclose(lib.fields[:, :n], ref.fields[:, :n], rtol=0,
                                atol=1e-6 * np.abs(ref.fields).max())
+
+
+def test_calibrated_library_equals_solving_the_calibrated_forces(phantom_fem):
+    # au_library_for solves every muscle once at the template forces, measures them and
+    # scales their columns by the gains: the same as solving the calibrated muscles anew
+    p = phantom_fem
+    lib, placed, _ = F.au_library_for(p["face_solver"], p["face"], p["bones"],
+                                      landmarks=p["landmarks"], jaw=p["jaw"], level=1,
+                                      nodal=True)
+    gains = F.muscle_gains(lib.meta["calibration"], placed)
+    assert min(gains.values()) != max(gains.values())  # the smile's and the brow's differ
+    for name, m in placed.items():
+        assert m.force == pytest.approx(p["muscles"][name].force * gains[name], rel=1e-12)
+    direct = F.build_au_library(p["basis"], p["solver"], p["face"], placed,
+                                system=p["system"], jaw=p["jaw"], bones=p["bones"], level=1)
+    assert lib.names == direct.names
+    scale = np.abs(direct.nodal).max()
+    np.testing.assert_allclose(lib.nodal, direct.nodal, rtol=0, atol=1e-9 * scale)
+    # the jaw openings have no muscle: no gain (AU26 is the uncalibrated library's)
+    plain = F.build_au_library(p["basis"], p["solver"], p["face"], p["muscles"],
+                               system=p["system"], jaw=p["jaw"], bones=p["bones"], level=1)
+    i = lib.names.index("AU26")
+    np.testing.assert_allclose(lib.nodal[i], plain.nodal[i], rtol=0, atol=1e-9 * scale)
+    assert np.abs(lib.nodal[i]).max() > 0.5

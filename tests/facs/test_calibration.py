@@ -34,6 +34,12 @@ def _solver(pts):
     return lambda f: c @ f
 
 
+def _displacement(pts, fields):
+    """Each muscle's displacement of the analytic FEM (what calibrate_muscles is given)."""
+    solve = _solver(pts)
+    return lambda name: solve(fields[name].forces)
+
+
 def _face():
     """A grid of skin points in front of the template head (3 mm apart), with the
     template's muscles and landmarks (they act at and are measured on the nearest
@@ -83,7 +89,7 @@ def test_gains_make_each_measure_its_published_mean_and_others_take_the_smiles()
     mus, lms = tpl.muscles, _lms(tpl)
     fields = _fields(mus, pts)
     placed, scaled, rec = calibrate_muscles(
-        mus, fields, units=_units(mus), solve=_solver(pts), points=pts,
+        mus, fields, units=_units(mus), displacement=_displacement(pts, fields), points=pts,
         landmarks=lms)
     measures = load_calibration()
     # the value by hand: each marker's mean displacement of the two muscles' pulls
@@ -122,8 +128,10 @@ def test_a_measure_without_its_points_is_skipped_with_the_reason():
     tpl, pts = _face()
     lms = {k: v for k, v in _lms(tpl).items() if not k.startswith("cheilion")}
     mus = tpl.muscles
-    _, _, rec = calibrate_muscles(mus, _fields(mus, pts), units=_units(mus),
-                                  solve=_solver(pts), points=pts, landmarks=lms)
+    fields = _fields(mus, pts)
+    _, _, rec = calibrate_muscles(mus, fields, units=_units(mus),
+                                  displacement=_displacement(pts, fields), points=pts,
+                                  landmarks=lms)
     assert "smile" not in rec["measures"]
     assert "cheilion_l is not defined" in rec["skipped"]["smile"]
     # without the smile the others take the geometric mean of those made (the brow's)
@@ -137,9 +145,10 @@ def test_a_muscle_in_two_measures_is_an_error():
     ms["also_smile"] = Measure("also_smile", "x", ("12",), ("cheilion_l",), 5.0, 1.0, 4.0,
                                6.0, 1, "test")
     with pytest.raises(InputError, match="in two measures"):
-        calibrate_muscles(mus, _fields(mus, pts), units=_units(mus),
-                          solve=_solver(pts), points=pts, landmarks=_lms(tpl),
-                          measures=ms)
+        fields = _fields(mus, pts)
+        calibrate_muscles(mus, fields, units=_units(mus),
+                          displacement=_displacement(pts, fields), points=pts,
+                          landmarks=_lms(tpl), measures=ms)
 
 
 # -- the chain's models ------------------------------------------------------------------

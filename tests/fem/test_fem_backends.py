@@ -103,6 +103,35 @@ def test_cholmod_equals_cholespy_and_superlu(face_system, boundary, columns):
     assert _rel(k[free][:, free] @ x[free], b) < 1e-10
 
 
+@pytest.mark.parametrize("method", ["cholmod", "cholespy", "scipy"])
+@pytest.mark.parametrize("columns", [1, 7])
+def test_overwrite_rhs_writes_the_same_solution_into_the_loads(face_system, method, columns):
+    if method != "scipy":  # SuperLU is scipy's, always there
+        require_backend(method)
+    basis, system = face_system
+    fixed = np.unique(clamped_dofs(basis))
+    solver = fem.factorize(system, essential=fixed, method=method)
+    rhs = _loads(basis, system, columns, seed=11)
+    g = np.random.default_rng(5).standard_normal((len(fixed), columns))
+    if columns == 1:
+        rhs, g = rhs[:, 0].copy(), g[:, 0]
+    for prescribed in (None, g):
+        kept = rhs.copy()
+        want = solver.solve(kept, prescribed=prescribed)
+        np.testing.assert_array_equal(kept, rhs)  # not overwritten unless asked
+        loads = rhs.copy()
+        got = solver.solve(loads, prescribed=prescribed, overwrite_rhs=True)
+        assert np.shares_memory(got, loads)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(got[fixed], 0.0 if prescribed is None else g)
+    # a load that is not float64 C-ordered is converted, and left as it is
+    loads = np.asfortranarray(rhs.reshape(len(rhs), -1)).astype(np.float32)
+    before = loads.copy()
+    got = solver.solve(loads, overwrite_rhs=True)
+    assert not np.shares_memory(got, loads)
+    np.testing.assert_array_equal(loads, before)
+
+
 def test_cholmod_block_is_one_call_and_equals_column_solves(face_system):
     require_backend("cholmod")
     basis, system = face_system

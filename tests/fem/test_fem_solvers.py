@@ -124,6 +124,31 @@ def test_singular_second_component_is_named():
         fem.factorize(system, essential=fem.essential_dofs(basis, mask))
 
 
+def _two_squares():
+    a = fem.square_mesh(2)
+    mesh = fem.TriMesh(np.vstack([a.uv, a.uv + [3.0, 0.0]]),
+                       np.vstack([a.tris, a.tris + len(a.uv)]))
+    return fem.HCTBasis(mesh), len(a.uv)
+
+
+def test_springs_anchor_only_their_own_component():
+    # membrane only: one spring per part holds it. A spring inside a triangle of the first
+    # square, one at a vertex of the second with k = 0: the second part is not anchored.
+    basis, n0 = _two_squares()
+    first_inside, second_vertex = [0.3, 0.2], [3.0 + 0.5, 0.5]
+    system = fem.assemble(basis, alpha=1.0,
+                          springs=fem.Springs([first_inside, second_vertex], [1.0, 0.0]))
+    with pytest.raises(SolverError, match=f"connected part 1 .*containing vertex {n0}"):
+        fem.factorize(system)
+    # with k > 0 at the second part's vertex, or a spring inside its triangle, both are held
+    for second in (second_vertex, [3.7, 0.9]):
+        system = fem.assemble(basis, alpha=1.0,
+                              springs=fem.Springs([first_inside, second], [1.0, 2.0]))
+        a = fem.factorize(system).solve(fem.spring_rhs(system, np.array([[1.0], [-2.0]])))
+        n = basis.mesh.n_vertices
+        assert np.allclose(a[:n0], 1.0) and np.allclose(a[n0:n], -2.0)
+
+
 @pytest.mark.parametrize("method", ["cholespy", "scipy"])
 def test_plate_held_by_one_spring_is_singular(method):
     # One spring fixes one value; the plate still has the two tilts: singular.

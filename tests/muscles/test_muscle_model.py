@@ -189,6 +189,30 @@ def test_phantom_muscles_pull_insertion_towards_origin(phantom, placed):
         assert pull @ direction > 0.5 * np.linalg.norm(pull), name
 
 
+def test_fibres_made_together_equal_one_muscle_at_a_time(phantom, placed):
+    # all muscles' closest-point searches at once: the same fibres to the bit
+    face, bones = phantom["face"], phantom["bones"]
+    linear_ = {n: m for n, m in placed.items() if m.type == "linear"}
+    assert len({id(bones.get(m.bone, n)) for n, m in linear_.items()}) == 2  # skull, mandible
+    many = M.make_fibres_many(linear_, face, {n: bones.get(m.bone, n)
+                                              for n, m in linear_.items()})
+    assert list(many) == list(linear_)
+    for name, m in linear_.items():
+        one = M.make_fibres(m, face, bones.get(m.bone, name))
+        for field in ("origins", "insertions", "normals", "insertion_normals"):
+            np.testing.assert_array_equal(getattr(many[name], field), getattr(one, field))
+        assert many[name].half_width == one.half_width
+    # the first muscle off its surface is named, as one at a time
+    names = list(linear_)
+    off = dict(linear_)
+    for bad in (names[3], names[7]):
+        m = linear_[bad]
+        off[bad] = m.with_points(insertion=m.insertion + 40.0 * face.closest(
+            m.insertion[None])[2][0])
+    with pytest.raises(GeometryError, match=f"muscle {linear_[names[3]].name}: insertion"):
+        M.make_fibres_many(off, face, {n: bones.get(m.bone, n) for n, m in off.items()})
+
+
 def test_phantom_left_right_symmetry(phantom, placed):
     face, bones = phantom["face"], phantom["bones"]
     p = face.points
