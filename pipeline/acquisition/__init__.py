@@ -27,6 +27,7 @@ from ._edges import EdgeParameters, canny_edges, normalised_intensity
 from ._face import FaceGrid, face_grid, grid_mesh, remove_straps
 from ._fiducials import read_point_pairs, read_points
 from ._landmarks import LANDMARK_NAMES, detect_landmarks
+from ._mandible_proposal import proposed_mandible_cut
 from ._mesh import check_uv_triangulation, triangle_quality
 from ._mutual_information import MIRefinement, refine_mutual_information
 from ._orient import to_lps_grid
@@ -59,7 +60,6 @@ from ._run import (
     AcquisitionResult,
     acquire,
     check_memory,
-    proposed_mandible_cut,
     run_acquisition,
     write_range_image,
 )

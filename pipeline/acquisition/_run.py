@@ -33,6 +33,7 @@ from ..io import Volume
 from ..model import FILES, Surface
 from ._edges import EdgeParameters
 from ._fiducials import read_point_pairs, read_points
+from ._mandible_proposal import proposed_mandible_cut
 from ._orient import to_lps_grid
 from ._registration import RegistrationResult
 from ._segmentation import SegmentationParameters, SegmentationResult, segment_tissues
@@ -57,7 +58,6 @@ __all__ = [
     "skull_command",
     "segment_command",
     "write_range_image",
-    "proposed_mandible_cut",
 ]
 
 Progress = Callable[[float, str], None] | None
@@ -366,7 +366,8 @@ def run_acquisition(
         skull = skull_job.result()
     if (skull.field_data.get("skull", {}).get("mandible_from") == "none"
             and "stomion" in full.field_data["landmarks"]):
-        prop = proposed_mandible_cut(full.field_data["landmarks"], scan.grid.theta_face)
+        prop = proposed_mandible_cut(full.field_data["landmarks"], scan.grid.theta_face,
+                                     skull=skull)
         path = out / FILES["mandible_cut_proposed"]
         _guard_inputs(path, inputs or [])
         _json_dump(prop, path)
@@ -382,11 +383,9 @@ def run_acquisition(
         lab[(lab == 4) & (ref == 5)] = 5
     elif skull.field_data.get("skull", {}).get("mandible_from") == "cut":
         # the bone voxels inside the cut region, by the rule of the skull's vertices
-        from ..geometry import Cut, HalfSpace
+        from ..geometry import cut_from_json
 
-        mc = skull.field_data["skull"]["mandible_cut"]
-        cut = Cut(mc["name"], mc["segment"], HalfSpace(**mc["plane"]), mc["positive"],
-                  bounds=tuple(HalfSpace(**b) for b in mc["bounds"]))
+        cut = cut_from_json(skull.field_data["skull"]["mandible_cut"])
         zyx = np.argwhere(lab == 4)
         inside = cut.inside(seg.labels.index_to_world(zyx[:, ::-1].astype(float)))
         lab[tuple(zyx[inside].T)] = 5
@@ -462,50 +461,6 @@ def _refuse_gaps_across_the_face(volume: Volume, scan: RangeScanResult) -> None:
             f"slices missing from the series between z = {a:.1f} and {b:.1f} mm lie across the "
             f"face (z = {z0:.0f} to {z1:.0f} mm): interpolating them would invent its surface; "
             "export the series again with every slice")
-
-
-def proposed_mandible_cut(landmarks: dict[str, Any], theta_face: float, *,
-                          above_stomion_mm: float = 3.0,
-                          behind_stomion_mm: float = 45.0) -> dict[str, Any]:
-    """A mandible region for the user to check when the CT does not separate the jaw.
-
-    Where the teeth are in occlusion, the jaw and the skull are one bone
-    surface at CT resolution. The region proposed is the one the project's
-    headsq tests cut by hand: the bone below the occlusal level (a plane
-    ``above_stomion_mm`` above the soft-tissue stomion, normal to the head's
-    long axis) and in front of the spine (``behind_stomion_mm`` behind the
-    stomion along the face direction). It holds the mandible's body, the
-    symphysis and the lower rami; the condyles stay with the skull, so a jaw
-    rotation about the condylar axis moves it as a rigid body. It is written
-    in the ``[[cut]]`` schema of :func:`read_mandible_cut`, with its points
-    relative to the stomion, so that it follows a corrected landmark.
-
-    Parameters
-    ----------
-    landmarks : dict name -> {"position": [x, y, z], ...} or [x, y, z]
-        Needs ``stomion``.
-    theta_face : float
-        World angle of the face direction, rad (0 = -y).
-
-    Returns
-    -------
-    dict
-        ``{"cut": [ {...} ], "note": ...}``, JSON-ready.
-    """
-    if "stomion" not in landmarks:
-        raise InputError("a proposed mandible cut needs the stomion landmark")
-    back = [-float(np.sin(theta_face)), float(np.cos(theta_face)), 0.0]  # posterior
-    off = [round(behind_stomion_mm * c, 3) for c in back]
-    return {
-        "note": ("proposed by facefem: the bone below the occlusal level and in front of the "
-                 "spine; check it against the CT (e.g. in ParaView or 3D Slicer), edit the "
-                 "planes if needed and pass the file with --mandible-cut"),
-        "cut": [{"name": "mandible_proposed", "segment": "skull",
-                 "point": {"landmark": "stomion", "offset_mm": [0.0, 0.0, above_stomion_mm]},
-                 "normal": [0.0, 0.0, -1.0], "positive": "mandible",
-                 "bounds": [{"point": {"landmark": "stomion", "offset_mm": off},
-                             "normal": [-c for c in back]}]}],
-    }
 
 
 #: Peak memory of the chain per CT voxel, bytes, and its base (the interpreter, VTK, the

@@ -18,8 +18,9 @@ that applies):
    half-space of a plane (point, normal pointing into the mandible) with
    optional bounding half-spaces -- the geometry and the file schema of the
    osteotomy cuts of :mod:`pipeline.surgery` (a ``[[cut]]`` table with
-   ``segment = "skull"``, ``positive = "mandible"``), see
-   :func:`read_mandible_cut`;
+   ``segment = "skull"``, ``positive = "mandible"``), or the union of several
+   such regions (several ``[[cut]]`` tables into the mandible: the body in front
+   and each ramus beside the spine), see :func:`read_mandible_cut`;
 3. the connected components, when the mandible is a component of its own
    (the temporo-mandibular joint gap separates it);
 
@@ -59,7 +60,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import FormatError, GeometryError, InputError, ReadError
-from ..geometry import Cut, cut_from_spec
+from ..geometry import Cut, CutUnion, cut_from_spec
 from ..io import Volume
 from ..model import Surface
 from ._orient import to_lps_grid
@@ -145,7 +146,7 @@ def _reference_landmarks(landmarks: Mapping[str, Any] | None) -> dict[str, np.nd
     return out
 
 
-def _check_mandible_cut(cut: Cut, where: str) -> Cut:
+def _check_mandible_cut(cut: Cut | CutUnion, where: str) -> Cut | CutUnion:
     if cut.segment != _CUT_SEGMENT or cut.positive != _CUT_POSITIVE or \
             cut.negative not in (None, _CUT_SEGMENT):
         raise InputError(
@@ -165,8 +166,9 @@ def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, A
         Either one cut table (``point``, ``normal``, optional ``bounds``,
         ``name``, ``description``, ``segment = "skull"``, ``positive =
         "mandible"``) or a table with a ``cut`` list (a surgery plan or a
-        list of cuts), of which the one cut with ``positive = "mandible"``
-        is used. Points and normals as in a surgery plan
+        list of cuts), of which the cuts with ``positive = "mandible"``
+        are used (several: the union of their regions, each part named).
+        Points and normals as in a surgery plan
         (:func:`pipeline.surgery.resolve_point`): ``[x, y, z]`` (LPS mm),
         ``{landmark, offset_mm}``, ``{between, t}``; normals ``[x, y, z]`` or
         ``{from, to}``.
@@ -179,13 +181,13 @@ def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, A
 
     Returns
     -------
-    pipeline.geometry.Cut
+    pipeline.geometry.Cut or pipeline.geometry.CutUnion
         ``segment`` "skull", ``positive`` "mandible", unit normals, world LPS mm.
 
     Raises
     ------
     InputError
-        Not a table; no or several mandible cuts in a ``cut`` list; missing
+        Not a table; no mandible cut in a ``cut`` list, or several with one name; missing
         ``point``/``normal``; unknown keys; points or normals that are not 3
         finite numbers; a zero normal; an unknown landmark; other segment
         names. The message starts with ``source`` and names the key.
@@ -205,11 +207,20 @@ def mandible_cut_from_spec(spec: Mapping[str, Any], *, landmarks: Mapping[str, A
                     not all(isinstance(c, Mapping) for c in cuts):
                 raise InputError("'cut' must be a list of tables ([[cut]])")
             mand = [c for c in cuts if c.get("positive", _CUT_POSITIVE) == _CUT_POSITIVE]
-            if len(mand) != 1:
+            if not mand:
                 raise InputError(
-                    f"'cut' holds {len(mand)} cuts with positive = {_CUT_POSITIVE!r} "
-                    f"(names {[str(c.get('name', '?')) for c in mand]}); the mandible cut must "
-                    "be exactly one")
+                    f"'cut' holds no cut with positive = {_CUT_POSITIVE!r} (names "
+                    f"{[str(c.get('name', '?')) for c in cuts]}); the mandible needs one")
+            if len(mand) > 1:
+                # several regions: the mandible is their union (each part checked alone)
+                parts = tuple(mandible_cut_from_spec(c, landmarks=landmarks, source=source,
+                                                     name=f"{name or 'mandible_cut'}_{i + 1}")
+                              for i, c in enumerate(mand))
+                if len({c.name for c in parts}) != len(parts):
+                    raise InputError(f"the mandible's cuts need different names, got "
+                                     f"{[c.name for c in parts]}")
+                union = CutUnion(str(spec.get("name", name or "mandible_cut")), parts)
+                return _check_mandible_cut(union, f"cut {union.name!r}")
             spec = mand[0]
         body = dict(spec)
         body.setdefault("segment", _CUT_SEGMENT)
@@ -273,8 +284,10 @@ def read_mandible_cut(path: str | os.PathLike, *, landmarks: Mapping[str, Any] |
 
     The mandible is the intersection of ``(x - point) . normal > 0`` with
     every bound. A plan file (or any file with a ``cut`` list) works too:
-    its one cut with ``positive = "mandible"`` is used (the other keys are
-    ignored). JSON: the same keys, e.g. ``{"point": [0, -60, -52],
+    its cuts with ``positive = "mandible"`` are used (the other keys are
+    ignored); several are the union of their regions
+    (:class:`pipeline.geometry.CutUnion`), e.g. :func:`proposed_mandible_cut`'s
+    body in front and rami beside the spine. JSON: the same keys, e.g. ``{"point": [0, -60, -52],
     "normal": [0, 0, -1]}``.
 
     Parameters
@@ -286,7 +299,7 @@ def read_mandible_cut(path: str | os.PathLike, *, landmarks: Mapping[str, Any] |
 
     Returns
     -------
-    pipeline.geometry.Cut
+    pipeline.geometry.Cut or pipeline.geometry.CutUnion
 
     Raises
     ------
@@ -304,8 +317,9 @@ def read_mandible_cut(path: str | os.PathLike, *, landmarks: Mapping[str, Any] |
 def _load_mandible_cut(obj: Any, landmarks: Mapping[str, Any] | None
                        ) -> tuple[Cut, str, Any]:
     """(cut, source, spec as written) from a Cut, a mapping or a file path."""
-    if isinstance(obj, Cut):
-        return _check_mandible_cut(obj, f"mandible cut {obj.name!r}"), "Cut", obj.to_json()
+    if isinstance(obj, (Cut, CutUnion)):
+        return (_check_mandible_cut(obj, f"mandible cut {obj.name!r}"), type(obj).__name__,
+                obj.to_json())
     if isinstance(obj, Mapping):
         data, source, name = obj, "mandible_cut", None
     elif isinstance(obj, (str, os.PathLike)):
@@ -332,12 +346,13 @@ def _apply_mandible_cut(mesh: Surface, cut: Cut, source: str, spec: Any) -> dict
     depth = cut.depth(pts)
     inside = depth > 0.0  # Cut.inside, the surgery stage's rule
     n_in, n = int(inside.sum()), len(pts)
-    d = cut.plane.signed_distance(pts)
+    planes = [c.plane for c in getattr(cut, "parts", (cut,))]
+    d = np.concatenate([p.signed_distance(pts) for p in planes])
     where = f"mandible cut {cut.name!r} ({source})"
     if n_in == 0:
         raise InputError(
             f"{where} selects no vertex of the skull surface: no vertex lies inside its region "
-            f"(deepest vertex {depth.max():.1f} mm outside; plane signed distances "
+            f"(deepest vertex {-depth.max():.1f} mm outside; plane signed distances "
             f"{d.min():.1f} .. {d.max():.1f} mm); move the plane or flip the normal")
     if n_in == n:
         raise InputError(

@@ -10,7 +10,9 @@ from ._barycentric import barycentric
 from ._closest import closest_on_triangles
 from ._cuts import (
     Cut,
+    CutUnion,
     HalfSpace,
+    cut_from_json,
     cut_from_spec,
     cuts_from_specs,
     resolve_direction,
@@ -23,8 +25,9 @@ from ._rigid import RigidTransform, check_rigid, rotation_about_axis
 from ._sections import plane_section
 from ._winding import winding_number
 
-__all__ = ["ClosestPoints", "Cut", "HalfSpace", "RigidTransform", "TriangleLocator",
-           "barycentric", "check_rigid", "closest_on_triangles", "cut_from_spec",
+__all__ = ["ClosestPoints", "Cut", "CutUnion", "HalfSpace", "RigidTransform", "TriangleLocator",
+           "barycentric", "check_rigid", "closest_on_triangles", "cut_from_json",
+           "cut_from_spec",
            "cuts_from_specs", "plane_section", "resolve_direction", "resolve_point",
            "rotation_about_axis", "suggest", "triangle_cross", "vertex_areas", "vertex_normals",
            "winding_number"]

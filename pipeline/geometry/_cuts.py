@@ -3,7 +3,8 @@
 A half-space (point p, normal n) holds the points with (x - p) . n > 0. A
 :class:`Cut` is the intersection of a cut plane's half-space with optional
 bounding half-spaces: the region of an osteotomy, or of a mandible the user
-cuts off a skull whose teeth touch. Specs (plan and mandible-cut ``[[cut]]``
+cuts off a skull whose teeth touch; a :class:`CutUnion` joins several (a mandible
+whose rami reach behind the front of the spine). Specs (plan and mandible-cut ``[[cut]]``
 tables) place points as ``[x, y, z]``, ``{landmark, offset_mm}`` or
 ``{between = [a, b], t}`` relative to named reference points, so that one
 table fits any head.
@@ -21,7 +22,8 @@ import numpy as np
 from ..errors import InputError
 from ._checks import vec3
 
-__all__ = ["HalfSpace", "Cut", "resolve_point", "resolve_direction", "cut_from_spec",
+__all__ = ["HalfSpace", "Cut", "CutUnion", "cut_from_json", "resolve_point", "resolve_direction",
+           "cut_from_spec",
            "cuts_from_specs", "suggest"]
 
 
@@ -82,6 +84,58 @@ class Cut:
         return {"name": self.name, "segment": self.segment, "plane": self.plane.to_json(),
                 "positive": self.positive, "negative": self.negative,
                 "bounds": [b.to_json() for b in self.bounds]}
+
+
+@dataclass(frozen=True)
+class CutUnion:
+    """The union of cut regions of one segment into one ``positive``: e.g. a mandible cut
+    off a skull as its body and symphysis in front and each ramus beside the spine, which
+    no one convex region holds without the spine. Same interface as :class:`Cut`
+    (``depth``: the largest over the parts, so ``inside`` is inside any part)."""
+
+    name: str
+    parts: tuple[Cut, ...]
+
+    def __post_init__(self) -> None:
+        if not self.parts:
+            raise InputError(f"cut union {self.name!r} has no part")
+        kinds = {(c.segment, c.positive, c.negative) for c in self.parts}
+        if len(kinds) != 1:
+            raise InputError(f"cut union {self.name!r}: its parts cut different segments "
+                             f"or into different ones: {sorted(map(str, kinds))}")
+
+    @property
+    def segment(self) -> str:
+        return self.parts[0].segment
+
+    @property
+    def positive(self) -> str:
+        return self.parts[0].positive
+
+    @property
+    def negative(self) -> str | None:
+        return self.parts[0].negative
+
+    def depth(self, points) -> np.ndarray:
+        """(M,) how far inside the union each point is (max over the parts), mm."""
+        return np.max([c.depth(points) for c in self.parts], axis=0)
+
+    def inside(self, points) -> np.ndarray:
+        return self.depth(points) > 0.0
+
+    def to_json(self) -> dict:
+        return {"name": self.name, "segment": self.segment, "positive": self.positive,
+                "negative": self.negative, "union": [c.to_json() for c in self.parts]}
+
+
+def cut_from_json(doc: Mapping[str, Any]) -> Cut | CutUnion:
+    """The :class:`Cut` or :class:`CutUnion` of its ``to_json()`` (the resolved planes, as
+    the skull's field data records them)."""
+    if "union" in doc:
+        return CutUnion(str(doc["name"]), tuple(cut_from_json(c) for c in doc["union"]))
+    return Cut(str(doc["name"]), str(doc["segment"]), HalfSpace(**doc["plane"]),
+               str(doc["positive"]), doc.get("negative"),
+               tuple(HalfSpace(**b) for b in doc.get("bounds", ())))
 
 
 def resolve_point(spec: Any, refs: Mapping[str, np.ndarray], *, what: str) -> np.ndarray:

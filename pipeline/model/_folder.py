@@ -194,8 +194,19 @@ def find_condylar_axis(folder: str | os.PathLike | None, skull: Surface | None,
     if axis is None:
         axis = detect_condyles(skull.points, segment)
         source = "detected on the mandible mesh"
-        warnings.append("condylar axis detected on the mandible mesh (highest mandible points "
-                        "per side); give condylar_axis.json for a measured axis")
+        if (skull.field_data.get("skull") or {}).get("mandible_from") == "cut":
+            # a cut at the occlusal level leaves the condyles with the skull: the mandible's
+            # highest points are on the cut, far below and in front of the real hinge
+            source = "detected on the mandible mesh, on its cut"
+            warnings.append(
+                "condylar axis detected on the mandible mesh, whose top is the mandible cut "
+                "(the condyles stay with the skull): the jaw turns about a line on the cut, "
+                "tens of mm below and in front of the condyles, so jaw openings (AU25-27) and "
+                "jaw surgery turn too little and the wrong way; give condylar_axis.json "
+                "(the two condyle centres, e.g. picked on skull.vtp in ParaView)")
+        else:
+            warnings.append("condylar axis detected on the mandible mesh (highest mandible "
+                            "points per side); give condylar_axis.json for a measured axis")
     return check_condylar_axis(axis, source), source
 
 

@@ -246,9 +246,15 @@ def test_cut_selecting_no_vertex_or_every_vertex_is_an_error(phantom_small):
      r"typo\.json.*unknown key.*'bound'"),
     ("maxilla.json", '{"point": [0, 0, -50], "normal": [0, 0, -1], "positive": "maxilla"}',
      InputError, r"maxilla\.json.*positive 'maxilla'"),
-    ("two.json", '{"cut": [{"segment": "skull", "point": [0, 0, 0], "normal": [0, 0, -1], '
-     '"positive": "mandible"}, {"segment": "skull", "point": [0, 0, 9], "normal": [0, 0, -1], '
-     '"positive": "mandible"}]}', InputError, r"two\.json.*2 cuts with positive = 'mandible'"),
+    ("two.json", '{"cut": [{"name": "a", "point": [0, 0, 0], "normal": [0, 0, -1]}, '
+     '{"name": "a", "point": [0, 0, 9], "normal": [0, 0, -1]}]}', InputError,
+     r"two\.json.*the mandible's cuts need different names, got \['a', 'a'\]"),
+    ("none.json", '{"cut": [{"name": "le_fort", "point": [0, 0, 0], "normal": [0, 0, 1], '
+     '"positive": "maxilla"}]}', InputError,
+     r"none\.json.*'cut' holds no cut with positive = 'mandible' \(names \['le_fort'\]\)"),
+    ("part.json", '{"cut": [{"point": [0, 0, 0], "normal": [0, 0, -1]}, '
+     '{"point": [0, 0, 9], "normal": [0, 0, 0]}]}', InputError,
+     r"part\.json.*'part_2'.*\.normal: direction must be non-zero"),
     ("list.json", "[1, 2, 3]", InputError, r"list\.json.*must be a table"),
     ("relative.json", '{"point": {"landmark": "stomion"}, "normal": [0, 0, -1]}', InputError,
      r"relative\.json.*unknown reference point 'stomion'.*face landmarks"),

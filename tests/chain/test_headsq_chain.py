@@ -40,3 +40,55 @@ def test_headsq_runs_end_to_end_and_smiles(headsq_path, tmp_path):
     # far from the mouth (the brow line at the top of the scan) nothing moves
     top = rest[:, 2] > np.percentile(rest[:, 2], 97)
     assert np.linalg.norm(smile[top] - rest[top], axis=1).max() < 0.5
+
+
+@pytest.mark.slow
+def test_headsq_with_its_own_proposed_cut_places_the_jaw_muscles_and_opens_the_mouth(
+        headsq_path, tmp_path):
+    # the acquisition's advice on a jaw it cannot separate: check the proposed cut, pass
+    # it back. The proposal's bound is the jaw's own (between its rami and the spine): with
+    # a fixed 45 mm bound the rami were left out, and the risorius' origin (over the ramus)
+    # lay 42 mm from the mandible: the placement refused the model.
+    from pipeline.muscles import load_template
+
+    acq = tmp_path / "acq"
+    assert main(["acquire", str(headsq_path), "-q", "-o", str(acq)]) == 0
+    doc = json.loads((acq / "mandible_cut_proposed.json").read_text())
+    found = doc["found"]
+    assert found["bound"] == "between the jaw and the spine"
+    assert found["jaw_behind_stomion_mm"] + 1.5 < found["behind_stomion_mm"] \
+        < found["spine_behind_stomion_mm"] - 1.5
+    model = tmp_path / "model"
+    assert main(["run", str(headsq_path), "--vertices", "4000", "--no-pictures", "-q",
+                 "--mandible-cut", str(acq / "mandible_cut_proposed.json"),
+                 "-o", str(model)]) == 0
+    run = json.loads((model / "run.json").read_text())
+    assert run["jaw"] is True
+    placed = json.loads((model / "muscles.json").read_text())["muscle"]
+    on_jaw = {f"{m['name']}_{m['side']}" if m.get("side") else m["name"]
+              for m in placed if m["bone"] == "mandible"}
+    want = {n for n, m in load_template().muscles.items() if m.bone == "mandible"}
+    assert on_jaw == want and {"risorius_l", "risorius_r"} <= on_jaw
+    # the mandible is the region: nothing of it behind the bound, the rami up to it
+    skull = polydata_to_arrays(read_vtp(model / "skull.vtp"))
+    lms = json.loads((model / "acquisition.json").read_text())["landmarks"]
+    st = np.asarray(lms["stomion"]["position"])
+    back = -np.asarray(doc["cut"][0]["bounds"][0]["normal"])
+    depth = (skull["points"] - st) @ back
+    jaw = skull["point_data"]["segment"] == 1
+    assert depth[jaw].max() < found["behind_stomion_mm"]
+    assert depth[jaw].max() > found["jaw_behind_stomion_mm"] - 3.0
+
+    def expressed(*args):
+        out = tmp_path / "e.vtp"
+        assert main(["express", str(model), *args, "-q", "-o", str(out)]) == 0
+        return polydata_to_arrays(read_vtp(out))["points"]
+
+    # the jaw drop moves the chin down (AU26: the mandible about its hinge); the hinge is
+    # detected on the cut (the condyles stay with the skull), and the run says so
+    rest, open_ = expressed("--au", "26=0"), expressed("--au", "26=1")
+    chin = int(np.argmin(np.linalg.norm(rest - np.asarray(lms["pogonion"]["position"]),
+                                        axis=1)))
+    assert open_[chin, 2] - rest[chin, 2] < -0.5
+    assert any("whose top is the mandible cut" in w and "condylar_axis.json" in w
+               for w in run["warnings"])

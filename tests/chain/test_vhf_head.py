@@ -138,6 +138,19 @@ def test_a_mandible_cut_is_proposed_and_cuts_the_jaw(vhf_runs, vhf_path):
     # the bony chin (in front, under the stomion) is in it
     chin = (skull[:, 2] < z_st - 15) & (skull[:, 1] < lms["pogonion"][1] + 15)
     assert chin.any() and inside[chin].mean() > 0.9
+    # the rami reach behind the front of the spine here: the body and each ramus beside
+    # the spine, joined; the rami's back (80-94 mm behind the stomion, over 35 mm to the
+    # side) in, the spine (the midline 85 mm and more behind) out
+    doc = json.loads((model / "mandible_cut_proposed.json").read_text())
+    assert len(doc["cut"]) == 3 and doc["found"]["jaw_vertices_left_out"] == 0
+    back = -np.asarray(doc["cut"][0]["bounds"][0]["normal"])
+    side = np.array([back[1], -back[0], 0.0])
+    rel = skull - np.asarray(lms["stomion"])
+    depth, lateral = rel @ back, rel @ side
+    rami = (depth > 80) & (depth < 94) & (np.abs(lateral) > 35) & (rel[:, 2] < -5)
+    spine = (depth > 85) & (np.abs(lateral) < 10) & (rel[:, 2] < 0)
+    assert rami.sum() > 50 and spine.sum() > 200
+    assert inside[rami].mean() > 0.9 and not inside[spine].any()
 
 
 @pytest.mark.slow
