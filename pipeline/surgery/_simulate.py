@@ -162,8 +162,16 @@ def jaw_rotation_anchor_displacements(anchors, segment_ids, axis_point_a, axis_p
 def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *,
                        probe_depth_mm: float = 1.0, tolerance_mm: float = 1.0,
                        max_probes: int = 8000, max_exact: int = 64, contact_mm: float = 3.0,
-                       seed: int = 0) -> list[dict]:
+                       seed: int = 0, bound_by_move: bool = True) -> list[dict]:
     """Pairs of segments that intersect after their moves (module docstring for the test).
+
+    The closest-point search, the costly part, runs only for probes in the other
+    segment's region and, when the two are different bones (closed surfaces), only for
+    probes that can be inside it: one that starts ``contact_mm`` or more outside and
+    moves by |d| is at most |d| - ``contact_mm`` deep (``bound_by_move``). With every
+    candidate confirmed (``max_exact`` large) the result is the full search's exactly;
+    with ``max_exact`` exact checks per pair it is at least as good: the full search
+    (False) can spend them on probes that cannot be inside and miss a pair.
 
     Returns
     -------
@@ -205,15 +213,16 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
     from scipy.spatial import cKDTree
 
     cent_tree = {i: cKDTree(p[tris[seg_tris[i]]].mean(1)) for i in present if len(seg_tris[i])}
-    locator = {i: geometry.TriangleLocator(p, tris[seg_tris[i]]) for i in present
-               if len(seg_tris[i])}
+    locator: dict[int, geometry.TriangleLocator] = {}  # built when first asked
 
     def surface(z, j):
         """Closest point on segment j's triangles: distance and signed offset (- inside)."""
+        if j not in locator:
+            locator[j] = geometry.TriangleLocator(p, tris[seg_tris[j]])
         q, t, _, dist = locator[j].closest(z)
         return dist, np.einsum("ij,ij->i", z - q, face_n[seg_tris[j]][t])
 
-    def inside(z, j, z_before):
+    def inside(z, j, z_before, reach=None):
         # cheap test (closest triangle seen from its inner side), confirmed by the
         # winding number of the base bone's surface (edges and creases fool the cheap
         # test): it must have risen by one from before the move. A skull and mandible
@@ -221,9 +230,19 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
         # has a hole there and its winding number is fractional (~0.5 at the joint) on
         # both sides; across a sheet of the surface it still jumps by exactly one. (Not
         # for segments of one bone: their probes start inside the same closed surface.)
-        dist, s = surface(z, j)
-        cand = (s < -tolerance_mm) & (skull.segment_of(z, np.full(len(z), skull.base[
-            idx_of[j][0]])) == j)
+        # the closest-point search only where the point lies in j's region (the cheap
+        # test needs both; a far point's search is the costly one: its ball holds all of j)
+        keep = skull.segment_of(z, np.full(len(z), skull.base[idx_of[j][0]])) == j
+        if reach is not None:
+            # a probe that started outside another bone's closed surface, at least
+            # contact_mm from it, and moved |d| can be at most |d| - contact_mm deep in it
+            # (its straight path crosses the surface): farther from it, it is not inside
+            keep &= cent_tree[j].query(z)[0] - edge[j] <= reach + 1e-9
+        region = np.flatnonzero(keep)
+        dist, s = np.full(len(z), np.inf), np.full(len(z), np.inf)
+        if len(region):
+            dist[region], s[region] = surface(z[region], j)
+        cand = s < -tolerance_mm
         ci = np.flatnonzero(cand)
         if len(ci) > max_exact:
             # the exact test costs (points x triangles): confirm the deepest candidates
@@ -264,7 +283,10 @@ def segment_collisions(skull: SkullSegments, transforms: list[RigidTransform], *
                 far &= skull.segment_of(probes, np.full(len(probes), bj)) != j
             if not far.any():
                 continue
-            after, depth = inside(rel.apply(probes[far]), j, probes[far] if bi != bj else None)
+            moved = rel.apply(probes[far])
+            reach = (np.linalg.norm(moved - probes[far], axis=1) - contact_mm
+                     if bi != bj and bound_by_move else None)
+            after, depth = inside(moved, j, probes[far] if bi != bj else None, reach)
             if after.any():
                 out.append({"segment": skull.names[i], "other": skull.names[j],
                             "points": int(after.sum()), "depth_mm": float(depth[after].max())})

@@ -202,3 +202,34 @@ def test_jaw_pushed_up_into_the_skull_is_detected(head):
     hits = {(c["segment"], c["other"]): c for c in res.collisions}
     assert ("mandible", "skull") in hits
     assert hits[("mandible", "skull")]["depth_mm"] > 1.0
+
+
+@pytest.mark.parametrize("moves", [
+    [{"segment": "mandible", "translation_mm": [0, 0, 10]}],  # two bones, deep
+    [{"segment": "mandible", "translation_mm": [0, 0, 5], "rotation_deg": [12, 0, 0]}],
+    [{"segment": "maxilla", "translation_mm": [0, -3, 9]},  # cut bone, and two bones
+     {"segment": "mandible", "translation_mm": [0, 0, 6]}],
+])
+def test_collisions_bounded_by_the_move_are_those_of_the_exact_search(head, moves):
+    # the search skips probes a move cannot carry inside another bone. Against the truth
+    # (every probe searched, every candidate confirmed by its winding number): the same
+    # pairs, none deeper; the full search with 64 exact checks per pair can miss a pair
+    # whose checks all went to probes that could not be inside (the third plan)
+    from pipeline.surgery import realise_plan, segment_collisions
+
+    osteo = ["lefort1"] if any(m["segment"] == "maxilla" for m in moves) else []
+    realised = realise_plan(parse_plan({"osteotomies": osteo, "move": moves}),
+                            head.skull_points, head.skull_tris, head.skull_seg,
+                            condylar_axis=head.condyles, soft_landmarks=head.face.landmarks)
+    tr = realised.segment_transforms()
+    bounded = segment_collisions(realised.skull, tr)
+    truth = segment_collisions(realised.skull, tr, bound_by_move=False, max_exact=10 ** 9)
+    assert any({c["segment"], c["other"]} == {"mandible", "skull"} for c in truth)
+    pairs = {(c["segment"], c["other"]): c for c in bounded}
+    assert set(pairs) == {(c["segment"], c["other"]) for c in truth}
+    for c in truth:
+        b = pairs[(c["segment"], c["other"])]
+        assert b["points"] <= c["points"] and b["depth_mm"] <= c["depth_mm"] + 1e-9
+        # and with every candidate confirmed, bounding changes nothing at all
+    exact = segment_collisions(realised.skull, tr, max_exact=10 ** 9)
+    assert exact == truth
