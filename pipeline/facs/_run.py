@@ -220,8 +220,8 @@ def run_au_library(model_dir: str | os.PathLike, *,
     given.
     """
     d = Path(model_dir)
-    report(progress, 0.0, "reading the model")
     if model is None:
+        report(progress, 0.0, "reading the model")
         model = read_model(d)
     lib, placed, fields, bones = model_au_library(
         model, landmarks=landmarks, facs_files=facs_files, level=level, nodal=nodal,
