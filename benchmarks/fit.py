@@ -11,7 +11,8 @@ every vertex and landmark), and fitted with :func:`pipeline.validation.fit_weigh
    (these three fit the same targets, the same noise: the first configuration's cases,
    drawn from its separable set)
 3. landmarks alone, targets of mouth AUs (AU12 and the jaw, AU26/27, with AU15, AU16,
-   AU17, AU20 where separable).
+   AU17, AU20 where separable or folded), only those the bounded fit can reproduce
+   (see ``_cases``).
 
 Printed per configuration: the separable set and each weight's sd at the stated noise;
 per case the largest error, the share of weights within 0.05 (the issue's figure) and
@@ -45,13 +46,24 @@ NOISE = 0.3
 MOUTH = ("12", "26", "27", "15", "16", "17", "20")
 
 
-def _cases(pool, rng, n):
-    """n weight tables of 3-6 AUs (fewer when the pool is smaller) drawn from ``pool``."""
-    out = []
-    for _ in range(n):
+def _cases(pool, rng, n, ident=None):
+    """n weight tables of 3-6 AUs (fewer when the pool is smaller) drawn from ``pool``;
+    with ``ident``, only tables whose separable values lie in the fit's bounds (a table
+    with two AUs that fold into one variable, as AU26 0.75 and AU27 0.68 = 1.06 x AU27 to
+    15 landmarks, is drawn again: no weights in [0, 1] reproduce it, and the fit says so
+    in a note). Returns the tables and how many were drawn again."""
+    out, again = [], 0
+    while len(out) < n:
         pick = rng.choice(pool, min(int(rng.integers(3, 7)), len(pool)), replace=False)
-        out.append({str(p): float(np.round(rng.uniform(0.2, 0.8), 2)) for p in pick})
-    return out
+        table = {str(p): float(np.round(rng.uniform(0.2, 0.8), 2)) for p in pick}
+        if ident is not None:
+            lo, hi = ident.bounds()
+            v = ident.values(table)
+            if np.any(v > hi) or np.any(v < lo):
+                again += 1
+                continue
+        out.append(table)
+    return out, again
 
 
 def _target(lib, lm, truth, rng):
@@ -126,16 +138,20 @@ def main(argv=None):
     shared = None  # the surface configurations fit the same targets
     for title, kw, k in configs:
         ident, line = _separable(lib, basis, face, lm, **dict(kw))
+        start = len(out)
         out += [title, line]
         if kw.get("surface", True) is False:  # the mouth AUs the landmarks give or fold
             pool = [p for p in MOUTH if p in ident.separable or
                     (p in ident.folded and ident.folded[p]["representable"])]
-            cases = _cases(pool, rng, k)
+            cases, again = _cases(pool, rng, k, ident)
+            out.append(f"  targets from {', '.join('AU' + p for p in pool)}; {again} drawn "
+                       "again (beyond a bound: AUs folded into one variable adding up to "
+                       "more than 1)")
         else:
-            shared = shared or _cases(list(ident.separable), rng, n)
+            shared = shared or _cases(list(ident.separable), rng, n)[0]
             cases = shared[:k]
         out += _run(lib, basis, lm, face, cases, np.random.default_rng(1), **dict(kw))
-        print("\n".join(out[-(k + 3):]), flush=True)
+        print("\n".join(out[start:]), flush=True)
     stamp = (f"`benchmarks/fit.py`, {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, "
              f"{platform.machine()}, Python {platform.python_version()}, numpy {np.__version__}")
     record_section("## Inverse fit (facefem fit)", stamp, out)

@@ -446,6 +446,7 @@ def fit_weights(library, *, basis: FitBasis | None = None, surface=None,
         out.update(_residuals(x, tris, g, tgt, lm, fwd_idx, model_border, max_distance_mm,
                               lm_table, key))
     notes = ident.notes("this target")
+    notes += _bound_notes(ident, z, hi, basis.kind) if len(sep) else []
     notes += [f"{_label(k, basis.kind)} not fitted: {why}" for k, why in basis.left_out.items()]
     if not converged and len(sep):
         notes.append(f"the fit did not converge in {max_iter} rounds")
@@ -465,6 +466,26 @@ def fit_weights(library, *, basis: FitBasis | None = None, surface=None,
 
 def _label(name: str, kind: str) -> str:
     return f"AU{name}" if kind == "aus" else name
+
+
+def _bound_notes(ident, z, hi, kind: str) -> list[str]:
+    """A note per separable variable that came back at its upper bound: the target may
+    hold more of it than weight 1 (e.g. two AUs that fold into it, active together), which
+    no weights in the bounds reproduce; the rest then leaks into the other weights."""
+    out = []
+    for n, v, h in zip(ident.separable, z, hi, strict=True):
+        if v < h - 1e-6:
+            continue
+        a = _label(n, kind)
+        into = [f"{_label(m, kind)} folds into it as {f['into'][n]:.2f} x {a}"
+                for m, f in ident.folded.items()
+                if f["representable"] and f["into"].get(n, 0.0) >= 0.05]
+        out.append(f"{a} came back at its upper bound {h:g}: the target may move more than "
+                   f"a full {a}" + (f" ({'; '.join(into)}: together they can exceed it)"
+                                    if into else "")
+                   + ", which no weights in [0, 1] reproduce; what is left over may bias the "
+                     "other weights")
+    return out
 
 
 def _landmark_pairs(x0, tris, model_landmarks, landmarks) -> dict[str, Any]:

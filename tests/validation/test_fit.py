@@ -125,6 +125,30 @@ def test_landmarks_alone_give_the_mouth_aus(model):
     assert np.abs(err).max() < 0.01
 
 
+def test_a_target_beyond_the_bounds_is_named(model):
+    """AU26 folds into AU27 to the landmarks (about half of it): AU26 0.8 with AU27 0.8 is
+    more than a full AU27, which no weights in [0, 1] reproduce. The fit ends at the bound
+    and its notes say so, naming the folded AU; a target inside the bounds gets no such
+    note."""
+    lib, face = model["lib"], model["face"]
+    notes = {}
+    for key, truth in (("beyond", {"12": 0.5, "26": 0.8, "27": 0.8}),
+                       ("inside", {"12": 0.5, "26": 0.4, "27": 0.3})):
+        _, lms, _ = _target(model, truth, 0.0, 50)
+        res = fit_weights(lib, basis=model["basis"], landmarks=lms,
+                          model_landmarks=face.landmarks, landmark_sd_mm=0.3)
+        ident = res.identifiability
+        assert "27" in ident.separable and "26" in ident.folded, ident.separable
+        value = dict(zip(ident.separable, ident.values(truth), strict=True))["27"]
+        assert (value > 1.05) == (key == "beyond"), value
+        notes[key] = [n for n in res.notes if "upper bound" in n]
+        if key == "beyond":
+            assert res.weights["27"] == pytest.approx(1.0, abs=1e-6)
+    assert len(notes["beyond"]) == 1 and notes["beyond"][0].startswith("AU27 came back")
+    assert "AU26 folds into it" in notes["beyond"][0]
+    assert notes["inside"] == []
+
+
 def test_emotions_are_fitted_as_emotions(model):
     lib = model["lib"]
     truth = {"happiness": 0.6, "surprise": 0.3}
