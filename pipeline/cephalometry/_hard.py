@@ -79,6 +79,9 @@ MIDLINE_LANDMARKS = ("bony_nasion", "ans", "pns", "a_point", "upper_incisor", "l
                      "b_point", "bony_pogonion", "gnathion", "bony_menton")
 
 _STEP = 0.1  # profile sampling along the height, mm
+#: On a mandible cut below the condyles, gonion needs this much of the ramus' posterior
+#: border (its tangent, mm): the occlusal level leaves about 25-35 mm above the angle
+_MIN_RAMUS_BORDER_MM = 10.0
 # The incisors' mean long axes, (anterior, superior) towards the incisal edge: the upper
 # incisor at 110 degrees to the Frankfort horizontal (20 degrees anterior of straight down),
 # the lower at 65 degrees (FMIA; 25 degrees anterior of straight up) (Downs 1948, Tweed
@@ -172,8 +175,10 @@ def _hull_edges(q: np.ndarray) -> np.ndarray:
     return q[ConvexHull(q).vertices]
 
 
-def _gonion(q: np.ndarray) -> np.ndarray | None:
-    """Index into ``q`` ((N, 2) a, s of one hemimandible) of gonion, or None."""
+def _gonion(q: np.ndarray, *, min_border_mm: float = 0.0) -> int | None:
+    """Index into ``q`` ((N, 2) a, s of one hemimandible) of gonion, or None (also when
+    the longest hull edge facing back, the ramus' posterior border, is shorter than
+    ``min_border_mm``)."""
     if len(q) < 20:
         return None
     h = _hull_edges(q)
@@ -186,6 +191,8 @@ def _gonion(q: np.ndarray) -> np.ndarray | None:
     if len(lower) == 0 or len(back) == 0:
         return None
     i, j = lower[np.argmax(length[lower])], back[np.argmax(length[back])]
+    if length[j] < min_border_mm:
+        return None
     bis = out[i] + out[j]
     if np.linalg.norm(bis) < 1e-6:
         return None
@@ -408,16 +415,24 @@ def detect_hard_landmarks(skull_points, skull_triangles, skull_segment=None, *,
                 "the mandible is not a separate segment of skull.vtp")
             continue
         half = mand[sg * loc[mand, 0] > 15.0]
-        if li is not None and (not len(half) or loc[half, 2].max() < li[1] + 15.0):
-            missing[f"gonion_{side}"] = missing[f"condylion_{side}"] = (
-                "the mandible segment has no ramus on this side (it ends less than 15 mm "
-                "above the lower incisor: cut below the condyles?)")
-            continue
-        g = _gonion(loc[half, 1:]) if len(half) else None
+        cut_below = li is not None and (not len(half) or loc[half, 2].max() < li[1] + 15.0)
+        if cut_below:
+            # a mandible cut at the occlusal level (the acquisition's proposed cut): the
+            # condyles stay with the skull, the angle and the lower ramus are here
+            missing[f"condylion_{side}"] = (
+                "the mandible segment ends less than 15 mm above the lower incisor (cut "
+                "below the condyles: they are on the skull segment)")
+        g = _gonion(loc[half, 1:], min_border_mm=_MIN_RAMUS_BORDER_MM if cut_below
+                    else 0.0) if len(half) else None
         if g is None:
-            missing[f"gonion_{side}"] = "no ramus and lower border on this side"
+            missing[f"gonion_{side}"] = (
+                f"no ramus on this side (less than {_MIN_RAMUS_BORDER_MM:g} mm of its "
+                "posterior border in the mandible segment)" if cut_below
+                else "no ramus and lower border on this side")
         else:
             found[f"gonion_{side}"] = p[half[g]]
+        if cut_below:
+            continue
         cands = np.zeros(0, np.int64)
         if condylar_axis is not None:
             c = np.asarray(condylar_axis["left" if side == "l" else "right"], float)

@@ -163,6 +163,42 @@ def test_without_a_mandible_segment_the_reasons_are_given(small):
     assert "gonion_l" in h.missing
 
 
+def test_a_mandible_cut_at_the_occlusal_level_keeps_gonion(small):
+    """The acquisition's proposed cut ends the mandible 3 mm above the stomion: the angle
+    and the lower ramus are in it, the condyles stay with the skull. Gonion comes from
+    the ramus border that is left (the same point as on the whole mandible); condylion is
+    missing and says why. Cut just above the angle (less than 10 mm of the ramus' border
+    left) gonion is missing too, with its reason, not guessed."""
+    ph, whole = small
+    s = skull_surface(ph.ct, labels=ph.labels)
+    seg = np.asarray(s.point_data["segment"]).copy()
+    fr = whole.frame
+    loc = fr.local(s.points)
+    top = fr.local(np.asarray(ph.truth["landmarks"]["stomion"]))[0, 2] + 3.0
+    cut = seg.copy()
+    cut[(seg == 1) & (loc[:, 2] > top)] = 0
+    h = detect_hard_landmarks(s.points, s.triangles, cut, soft_landmarks=ph.truth["landmarks"],
+                              frame=fr)
+    truth = ph.truth["hard_landmarks"]
+    for side in ("l", "r"):
+        g = h.points[f"gonion_{side}"]
+        assert np.linalg.norm(g - whole.points[f"gonion_{side}"]) < 0.5
+        assert np.linalg.norm(g - np.asarray(truth[f"gonion_{side}"])) < 4.0
+        assert f"condylion_{side}" not in h.points
+        assert "cut below the condyles" in h.missing[f"condylion_{side}"]
+    # the midline points do not depend on the rami
+    for k in ("lower_incisor", "bony_menton", "b_point"):
+        assert np.linalg.norm(h.points[k] - whole.points[k]) < 1e-9
+    low = max(fr.local(whole.points[f"gonion_{side}"])[0, 2] for side in ("l", "r")) + 5.0
+    cut = seg.copy()
+    cut[(seg == 1) & (loc[:, 2] > low)] = 0
+    h = detect_hard_landmarks(s.points, s.triangles, cut, soft_landmarks=ph.truth["landmarks"],
+                              frame=fr)
+    for side in ("l", "r"):
+        assert f"gonion_{side}" not in h.points
+        assert "less than 10 mm of its posterior border" in h.missing[f"gonion_{side}"]
+
+
 def test_markups_round_trip(tmp_path, small):
     _, found = small
     path = write_markups(tmp_path / "lm.mrk.json", found.points,

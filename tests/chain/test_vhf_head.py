@@ -154,6 +154,35 @@ def test_a_mandible_cut_is_proposed_and_cuts_the_jaw(vhf_runs, vhf_path):
 
 
 @pytest.mark.slow
+def test_on_the_proposed_mandible_cut_gonion_is_found_and_condylion_named(vhf_runs):
+    """The proposed cut keeps the jaw below the occlusal level: the angles and the lower
+    rami, not the condyles. Gonion is found on both sides from the ramus border left in
+    it, as a mirror pair at the back of the jaw, below the incisors and above menton
+    (in the head frame: lateral, anterior, superior; this scan's figures: x +43/-45 mm,
+    70 mm behind the lower incisor, 14 mm below it); condylion is missing, saying why."""
+    from pipeline.acquisition import read_mandible_cut
+    from pipeline.cephalometry import detect_hard_landmarks
+
+    model = vhf_runs["model"]
+    acq = json.loads((model / "acquisition.json").read_text())
+    lms = {k: d["position"] for k, d in acq["landmarks"].items()}
+    cut = read_mandible_cut(model / "mandible_cut_proposed.json", landmarks=lms)
+    skull = polydata_to_arrays(read_vtp(model / "skull.vtp"))
+    h = detect_hard_landmarks(skull["points"], skull["triangles"],
+                              cut.inside(skull["points"]).astype(int), soft_landmarks=lms)
+    loc = {k: h.frame.local(h.points[k])[0] for k in ("gonion_l", "gonion_r",
+                                                      "lower_incisor", "bony_menton")}
+    gl, gr = loc["gonion_l"], loc["gonion_r"]
+    assert abs(gl[0] + gr[0]) < 6.0 and np.abs(gl[1:] - gr[1:]).max() < 6.0, (gl, gr)
+    for g in (gl, gr):
+        assert 35.0 < abs(g[0]) < 60.0
+        assert 50.0 < loc["lower_incisor"][1] - g[1] < 90.0
+        assert loc["lower_incisor"][2] - g[2] > 5.0 and g[2] - loc["bony_menton"][2] > 20.0
+    for side in ("l", "r"):
+        assert "cut below the condyles" in h.missing[f"condylion_{side}"]
+
+
+@pytest.mark.slow
 def test_no_identity_tag_of_the_headers_reaches_any_output(vhf_runs, vhf_path):
     import pydicom
 
