@@ -10,9 +10,11 @@
 - :class:`FaceSolver`: the face's FEM, assembled and factorised once, used by
   the AU library and by surgery;
 - :class:`JawHinge`: the jaw's hinge (the condylar axis) and the rotation about it;
-  :func:`detect_condyles` finds it on the mandible mesh.
+  :func:`detect_condyles` finds it on the mandible mesh, :func:`trace_condyles` up the
+  rami of a mandible cut below the condyles.
 """
 
+from ._condyle_trace import trace_condyles
 from ._folder import (
     FILES,
     MANIFEST,
@@ -35,7 +37,7 @@ from ._tissue import SoftTissue
 __all__ = [
     "MANIFEST", "manifest_of", "model_folder_of", "write_manifest", "FILES", "FaceSolver",
     "HeadModel", "JawHinge", "MANDIBLE", "SKULL", "SoftTissue", "Surface", "check_condylar_axis",
-    "detect_condyles", "find_condylar_axis", "landmarks_from_field", "model_files",
-    "model_landmarks",
+    "detect_condyles", "trace_condyles", "find_condylar_axis", "landmarks_from_field",
+    "model_files", "model_landmarks",
     "model_from_polydata", "read_condylar_axis", "read_model", "write_model",
 ]

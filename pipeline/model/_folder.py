@@ -44,6 +44,7 @@ from ..io import (
     write_text_atomic,
     write_vtp,
 )
+from ._condyle_trace import trace_condyles
 from ._head import HeadModel
 from ._jaw import check_condylar_axis, detect_condyles
 from ._surface import Surface
@@ -191,22 +192,39 @@ def find_condylar_axis(folder: str | os.PathLike | None, skull: Surface | None,
         # no separate mandible (e.g. headsq): what needs no hinge still runs
         warnings.append("no mandible segment and no condylar axis: jaw rotation unavailable")
         return None, None
-    if axis is None:
-        axis = detect_condyles(skull.points, segment)
-        source = "detected on the mandible mesh"
-        if (skull.field_data.get("skull") or {}).get("mandible_from") == "cut":
-            # a cut at the occlusal level leaves the condyles with the skull: the mandible's
-            # highest points are on the cut, far below and in front of the real hinge
+    if axis is None and (skull.field_data.get("skull") or {}).get("mandible_from") == "cut":
+        # a cut at the occlusal level leaves the condyles with the skull: the mandible's
+        # highest points are on the cut, far below and in front of the real hinge; the
+        # condyles are where its rami, followed up the skull, meet the skull base
+        try:
+            axis, trace = trace_condyles(skull.points, skull.triangles, segment)
+        except InputError as e:
+            axis = detect_condyles(skull.points, segment)
             source = "detected on the mandible mesh, on its cut"
             warnings.append(
-                "condylar axis detected on the mandible mesh, whose top is the mandible cut "
-                "(the condyles stay with the skull): the jaw turns about a line on the cut, "
-                "tens of mm below and in front of the condyles, so jaw openings (AU25-27) and "
-                "jaw surgery turn too little and the wrong way; give condylar_axis.json "
-                "(the two condyle centres, e.g. picked on skull.vtp in ParaView)")
+                f"condylar axis detected on the mandible mesh, whose top is the mandible cut "
+                f"(the condyles stay with the skull, and tracing them up the rami failed: "
+                f"{e}): the jaw turns about a line on the cut, tens of mm below and in front "
+                "of the condyles, so jaw openings (AU25-27) and jaw surgery turn too little "
+                "and the wrong way; give condylar_axis.json (the two condyle centres, e.g. "
+                "picked on skull.vtp in ParaView)")
         else:
-            warnings.append("condylar axis detected on the mandible mesh (highest mandible "
-                            "points per side); give condylar_axis.json for a measured axis")
+            source = "traced up the rami above the mandible cut"
+
+            def at(side):
+                xyz = ", ".join(f"{v:.1f}" for v in axis[side])
+                return f"{side} [{xyz}], {trace[side]['rise_mm']:.0f} mm above the cut"
+
+            warnings.append(
+                "condylar axis traced up the rami above the mandible cut, where each "
+                f"condylar process meets the skull base ({at('left')}; {at('right')}): an "
+                "estimate from the bone's shape; check it on skull.vtp or give "
+                "condylar_axis.json")
+    elif axis is None:
+        axis = detect_condyles(skull.points, segment)
+        source = "detected on the mandible mesh"
+        warnings.append("condylar axis detected on the mandible mesh (highest mandible "
+                        "points per side); give condylar_axis.json for a measured axis")
     return check_condylar_axis(axis, source), source
 
 

@@ -84,11 +84,27 @@ def test_headsq_with_its_own_proposed_cut_places_the_jaw_muscles_and_opens_the_m
         assert main(["express", str(model), *args, "-q", "-o", str(out)]) == 0
         return polydata_to_arrays(read_vtp(out))["points"]
 
-    # the jaw drop moves the chin down (AU26: the mandible about its hinge); the hinge is
-    # detected on the cut (the condyles stay with the skull), and the run says so
-    rest, open_ = expressed("--au", "26=0"), expressed("--au", "26=1")
-    chin = int(np.argmin(np.linalg.norm(rest - np.asarray(lms["pogonion"]["position"]),
-                                        axis=1)))
-    assert open_[chin, 2] - rest[chin, 2] < -0.5
-    assert any("whose top is the mandible cut" in w and "condylar_axis.json" in w
+    # the condyles stay with the skull above the cut: the hinge is traced up the rami to
+    # where they meet the skull base, and the run says so. A mirror pair (z within 3 mm,
+    # y within 5 mm; y is posterior), 85-115 mm apart, 30 mm or more above the cut and
+    # 50 mm or more behind the chin (measured: 54-55 mm above the cut, 98 mm apart)
+    from pipeline.model import read_model
+
+    m = read_model(model)
+    assert m.condylar_axis_source == "traced up the rami above the mandible cut"
+    left, right = (np.asarray(m.condylar_axis[k]) for k in ("left", "right"))
+    assert abs(left[2] - right[2]) < 3.0 and abs(left[1] - right[1]) < 5.0
+    assert 85.0 < np.linalg.norm(left - right) < 115.0
+    top = skull["points"][jaw, 2].max()
+    pog = np.asarray(lms["pogonion"]["position"])
+    for c in (left, right):
+        assert c[2] > top + 30.0 and c[1] > pog[1] + 50.0
+    assert any("traced up the rami" in w and "condylar_axis.json" in w
                for w in run["warnings"])
+    # the jaw drop (AU26: the mandible turned 10 degrees about that hinge) moves the chin
+    # down and back. The scan ends 6 mm under the chin and its border is clamped, so the
+    # chin's skin follows the bone (19 mm at pogonion) only in part (measured 5.6 mm)
+    rest, open_ = expressed("--au", "26=0"), expressed("--au", "26=1")
+    chin = int(np.argmin(np.linalg.norm(rest - pog, axis=1)))
+    d = open_[chin] - rest[chin]
+    assert d[2] < -1.0 and d[1] > 2.0, d
