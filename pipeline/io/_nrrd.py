@@ -154,7 +154,7 @@ def write_nrrd(volume: Volume, path: str | os.PathLike, *, compress: bool = True
     ]
     body = np.ascontiguousarray(arr, dtype=arr.dtype.newbyteorder("<")).tobytes()
     if compress:
-        body = gzip.compress(body, compresslevel=4)
+        body = gzip.compress(body, compresslevel=4, mtime=0)  # no time stamp: same data, same file
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             fh.write(("\n".join(lines) + "\n\n").encode("ascii"))

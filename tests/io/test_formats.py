@@ -53,6 +53,21 @@ def test_round_trip_keeps_values_and_orientation(tmp_path, suffix, kind):
         assert w.modality == v.modality
 
 
+@pytest.mark.parametrize("suffix", [".nrrd", ".mha", ".vti", ".nii.gz"])
+def test_the_same_volume_written_at_two_times_gives_the_same_bytes(tmp_path, monkeypatch,
+                                                                   suffix):
+    """No time stamp in the file (gzip's header has one unless told otherwise): a run's
+    outputs, and the digests its provenance records, do not change with the clock."""
+    import time
+
+    v = _volume("ct")
+    data = []
+    for i, now in enumerate((1.0e9, 1.7e9)):
+        monkeypatch.setattr(time, "time", lambda now=now: now)
+        data.append(write_volume(v, tmp_path / f"{i}{suffix}").read_bytes())
+    assert data[0] == data[1]
+
+
 def test_itk_reads_our_nrrd_and_mha_with_the_same_geometry(tmp_path):
     itk = _itk()
     v = _volume("ct")
