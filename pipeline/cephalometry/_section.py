@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import plane_section
+from ..geometry import plane_section, section_pieces
 from ._frame import HeadFrame
 
 __all__ = ["Section"]
@@ -100,19 +100,9 @@ class Section:
 
     def pieces(self) -> list[Section]:
         """The outline's connected pieces (segments sharing end points), largest first."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        k = len(self.segments)
-        if k == 0:
+        if len(self.segments) == 0:
             return []
-        key = np.round(self.vertices, 5)
-        _, inv = np.unique(key, axis=0, return_inverse=True)
-        inv = inv.reshape(-1, 2)
-        n = int(inv.max()) + 1
-        g = coo_matrix((np.ones(k), (inv[:, 0], inv[:, 1])), shape=(n, n))
-        ncomp, lab = connected_components(g, directed=False)
-        seg_lab = lab[inv[:, 0]]
+        seg_lab, ncomp = section_pieces(self.segments)
         out = []
         for c in range(ncomp):
             sub = Section.__new__(Section)

@@ -89,7 +89,7 @@ def unit_forces(units: dict, muscles: dict, surface, *, fibres: dict | None = No
     ``tangential``) supplies the muscles' forces at full contraction instead of
     computing them again.
     """
-    used = list(dict.fromkeys(m for u in units.values() for m in u["muscles"]))
+    used = MuscleSolutions.needed(units)
     forces = _muscle_forces(used, muscles, surface, fibres=fibres, bones=bones,
                             tangential=tangential, muscle_fields=muscle_fields)
     out = {}

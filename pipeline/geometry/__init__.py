@@ -22,12 +22,12 @@ from ._cuts import (
 from ._locator import ClosestPoints, TriangleLocator
 from ._normals import triangle_cross, vertex_areas, vertex_normals
 from ._rigid import RigidTransform, check_rigid, rotation_about_axis
-from ._sections import plane_section
+from ._sections import plane_section, section_pieces
 from ._winding import winding_number
 
 __all__ = ["ClosestPoints", "Cut", "CutUnion", "HalfSpace", "RigidTransform", "TriangleLocator",
            "barycentric", "check_rigid", "closest_on_triangles", "cut_from_json",
-           "cut_from_spec",
-           "cuts_from_specs", "plane_section", "resolve_direction", "resolve_point",
+           "cut_from_spec", "cuts_from_specs", "plane_section", "section_pieces",
+           "resolve_direction", "resolve_point",
            "rotation_about_axis", "suggest", "triangle_cross", "vertex_areas", "vertex_normals",
            "winding_number"]

@@ -23,8 +23,7 @@ from ..errors import InputError
 from ._checks import vec3
 
 __all__ = ["HalfSpace", "Cut", "CutUnion", "cut_from_json", "resolve_point", "resolve_direction",
-           "cut_from_spec",
-           "cuts_from_specs", "suggest"]
+           "cut_from_spec", "cuts_from_specs", "suggest"]
 
 
 def suggest(name: str, choices: Sequence[str]) -> str:

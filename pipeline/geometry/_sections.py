@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plane_section"]
+__all__ = ["plane_section", "section_pieces"]
 
 
 def plane_section(points, triangles, value: float, *, axis: int = 0) -> np.ndarray:
@@ -46,3 +46,35 @@ def plane_section(points, triangles, value: float, *, axis: int = 0) -> np.ndarr
         if both.any():
             segs.append(np.stack([p1[both], p2[both]], 1))
     return np.concatenate(segs) if segs else np.zeros((0, 2, 3))
+
+
+def section_pieces(segments, *, decimals: int = 5) -> tuple[np.ndarray, int]:
+    """The connected pieces of a section: segments that share an end point (equal to
+    ``decimals`` places; :func:`plane_section` gives both triangles of an edge the same
+    crossing) are one piece.
+
+    Parameters
+    ----------
+    segments : (K, 2, D) array_like
+        Segment end points (D = 2 or 3).
+
+    Returns
+    -------
+    labels : (K,) ndarray of int
+        Each segment's piece, 0 .. P - 1.
+    pieces : int
+        P.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    s = np.asarray(segments, float)
+    if len(s) == 0:
+        return np.zeros(0, np.int64), 0
+    _, inv = np.unique(np.round(s.reshape(-1, s.shape[-1]), decimals), axis=0,
+                       return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    n = int(inv.max()) + 1
+    g = coo_matrix((np.ones(len(s)), (inv[:, 0], inv[:, 1])), shape=(n, n))
+    count, lab = connected_components(g, directed=False)
+    return lab[inv[:, 0]], int(count)

@@ -37,30 +37,23 @@ the condylar processes where they meet the skull base, a mirror pair 99-100 mm a
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputError
-from ..geometry import plane_section
+from ..geometry import plane_section, section_pieces
 from ._head import MANDIBLE
 
 __all__ = ["trace_condyles"]
 
 
-def _outlines(points: np.ndarray, triangles: np.ndarray, z: float) -> list[np.ndarray]:
+def _outlines(points: np.ndarray, triangles: np.ndarray, z_range: np.ndarray,
+              z: float) -> list[np.ndarray]:
     """The connected pieces of the mesh's section by the plane at height ``z``: (M, 2)
-    end points (x, y) of each piece's segments."""
-    t = triangles[(points[triangles, 2].min(1) <= z) & (points[triangles, 2].max(1) >= z)]
+    end points (x, y) of each piece's segments (``z_range``: each triangle's lowest and
+    highest corner)."""
+    t = triangles[(z_range[:, 0] <= z) & (z_range[:, 1] >= z)]
     segs = plane_section(points, t, z, axis=2)[:, :, :2]
-    if not len(segs):
-        return []
-    _, inv = np.unique(np.round(segs.reshape(-1, 2), 5), axis=0, return_inverse=True)
-    inv = inv.reshape(-1, 2)
-    n = int(inv.max()) + 1
-    g = coo_matrix((np.ones(len(segs)), (inv[:, 0], inv[:, 1])), shape=(n, n))
-    _, lab = connected_components(g, directed=False)
-    lab = lab[inv[:, 0]]
-    return [segs[lab == c].reshape(-1, 2) for c in np.unique(lab)]
+    lab, count = section_pieces(segs)
+    return [segs[lab == c].reshape(-1, 2) for c in range(count)]
 
 
 def _width(q: np.ndarray) -> float:
@@ -103,6 +96,8 @@ def trace_condyles(skull_points, skull_triangles, base, *, step_mm: float = 1.0,
         raise InputError("cannot trace the condyles: the skull has no mandible vertices "
                          "(segment 1)")
     mid = np.median(m[:, 0])
+    zt = p[t, 2]
+    z_range = np.column_stack([zt.min(1), zt.max(1)])
     axis: dict[str, list[float]] = {}
     info: dict[str, dict] = {}
     for side, sel in (("left", m[:, 0] > mid + 10.0), ("right", m[:, 0] < mid - 10.0)):
@@ -117,7 +112,7 @@ def trace_condyles(skull_points, skull_triangles, base, *, step_mm: float = 1.0,
         track: list[tuple[float, np.ndarray]] = []
         stop, free, z = "free top", False, z0 + step_mm
         while z < z0 + max_rise_mm:
-            cand = [q2 for q2 in _outlines(p, t, z)
+            cand = [q2 for q2 in _outlines(p, t, z_range, z)
                     if np.linalg.norm(q2 - c, axis=1).min() < reach_mm]
             if not cand:
                 break

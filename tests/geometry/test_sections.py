@@ -42,3 +42,20 @@ def test_a_plane_that_misses_the_mesh_gives_no_segment():
     pts, tris = uv_sphere()
     assert plane_section(pts, tris, 25.0).shape == (0, 2, 3)
     assert plane_section(pts, tris[:0], 0.0).shape == (0, 2, 3)
+
+
+def test_two_spheres_cut_through_both_are_two_pieces():
+    """section_pieces: each sphere's circle is one piece (its segments share end points),
+    the two circles are two."""
+    from pipeline.geometry import section_pieces
+
+    pts, tris = hull_sphere(n=2000, r=10.0)
+    both = np.concatenate([pts, pts + [30.0, 0.0, 0.0]])
+    segs = plane_section(both, np.concatenate([tris, tris + len(pts)]), 2.0, axis=2)
+    lab, count = section_pieces(segs)
+    assert count == 2 and lab.shape == (len(segs),)
+    left = segs[:, 0, 0] < 15.0
+    assert len(set(lab[left])) == 1 and len(set(lab[~left])) == 1
+    assert set(lab[left]) != set(lab[~left])
+    lab, count = section_pieces(np.zeros((0, 2, 2)))
+    assert count == 0 and len(lab) == 0
